@@ -1,0 +1,112 @@
+"""The controller interface, the compiled-law record and the registry by name.
+
+A controller is driven by :func:`graspsim.runner.run` in one of two ways, which
+must give the same numbers (``tests/test_runner.py``):
+
+* the plain path calls :meth:`Controller.act` at every sample;
+* the fast path asks :meth:`Controller.compiled` for a :class:`CompiledLaw`, a
+  law the compiled loop of :mod:`graspsim.fastloop` evaluates at every sample
+  without Python, valid up to a sample index. A re-planning controller (MPC)
+  returns one law per plan; a feedback law returns one law for the whole run.
+
+Both paths evaluate the same scalar law functions of :mod:`controllers.laws`.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+
+from graspsim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from graspsim.presets import Scenario
+
+
+@dataclass
+class CompiledLaw:
+    """A law for the compiled loop: ``u_k = law(kind, params, state, table[k], y1_k, y2_k)``.
+
+    ``state`` is updated in place by both paths (integrators, filters).
+    """
+
+    kind: int
+    """Which law of :mod:`controllers.laws` (``TABLE``, ``PID``, ``FLDB``...)."""
+    params: np.ndarray
+    """Fixed parameters, float64 (gains, model constants)."""
+    state: np.ndarray
+    """Mutable controller state, float64."""
+    table: np.ndarray
+    """Time-indexed inputs of shape (N, ncol): reference samples or a planned force."""
+    valid_until: int
+    """First sample index at which this law no longer applies (re-plan there)."""
+
+
+class Controller(abc.ABC):
+    """reset -> (act at every sample | compiled per segment) -> info."""
+
+    name: str = "controller"
+    has_compiled: bool = False
+    """True if :meth:`compiled` gives a law for the compiled loop."""
+
+    @abc.abstractmethod
+    def reset(self, scenario: "Scenario") -> None:
+        """Prepare for a run of ``scenario`` (precompute tables, zero the state)."""
+
+    @abc.abstractmethod
+    def act(self, k: int, t: float, y: np.ndarray) -> float:
+        """Force command in [N] at sample ``k``, time ``t`` [s], from measurement ``y`` (2,).
+
+        ``y = (position [m], velocity [m/s])``; the velocity is NaN when the sensor
+        measures the position only.
+        """
+
+    def compiled(self, k: int, t: float, y: np.ndarray) -> CompiledLaw | None:
+        """The law from sample ``k`` on for the compiled loop, or None if there is none."""
+        return None
+
+    def info(self) -> dict[str, Any]:
+        """Settings and solver statistics of the last run, JSON-serialisable."""
+        return {"name": self.name}
+
+
+_REGISTRY: dict[str, Callable[..., Controller]] = {}
+
+
+def register(name: str):
+    """Class decorator: make a controller constructible by name."""
+
+    def deco(cls):
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def available() -> tuple[str, ...]:
+    """Names of every registered controller."""
+    _load_all()
+    return tuple(sorted(_REGISTRY))
+
+
+def make(name: str, **options: Any) -> Controller:
+    """A controller by name, with keyword options passed to its constructor."""
+    _load_all()
+    if name not in _REGISTRY:
+        raise ConfigError("controller", name, "allowed: one of " + ", ".join(sorted(_REGISTRY)))
+    return _REGISTRY[name](**options)
+
+
+def _load_all() -> None:
+    import importlib
+
+    for mod in ("feedforward", "pid", "fldb", "olopt", "mpc"):
+        try:
+            importlib.import_module(f"controllers.{mod}")
+        except ModuleNotFoundError as exc:  # a controller module not written yet
+            if exc.name != f"controllers.{mod}":
+                raise

@@ -1,0 +1,42 @@
+"""Model-inverse feedforward: u = u_r(t) + m x1r'' + d x2r, i.e. Eq. 1 along the reference.
+
+Without noise this tracks the reference up to the error of holding the force
+over each sample period; the force of each period is Eq. 1 at the period's
+midpoint t_k + dt/2, which makes that error second order in dt (the held force
+then equals the period's mean force to O(dt^2)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers import laws
+from controllers.base import CompiledLaw, Controller, register
+from graspsim.tissue import inverse_dynamics
+
+
+@register("feedforward")
+class Feedforward(Controller):
+    """Open-loop inverse dynamics along the reference."""
+
+    has_compiled = True
+
+    def __init__(self, *, midpoint: bool = True) -> None:
+        self.midpoint = bool(midpoint)
+        self._table = np.zeros((0, 1))
+
+    def reset(self, scenario) -> None:
+        n, dt = scenario.n_samples, scenario.conventions.sample_period
+        t = (np.arange(n) + (0.5 if self.midpoint else 0.0)) * dt
+        p, v, a = scenario.reference.evaluate(t)
+        m, d, alpha, beta, _ = scenario.tissue.as_array()
+        self._table = inverse_dynamics(p, v, a, m, d, alpha, beta)[:, None]
+
+    def act(self, k, t, y) -> float:
+        return laws.table_law(None, None, self._table[k], y[0], y[1])
+
+    def compiled(self, k, t, y) -> CompiledLaw:
+        return CompiledLaw(laws.TABLE, np.zeros(1), np.zeros(1), self._table, self._table.shape[0])
+
+    def info(self) -> dict:
+        return {"name": self.name, "midpoint": self.midpoint}

@@ -1,0 +1,79 @@
+"""Scalar control laws shared by the plain loop and the compiled loop.
+
+Every function here is plain Python on floats and 1-D float64 arrays, marked
+``register_jitable``: the plain path calls them as they are, and
+:mod:`graspsim.fastloop` compiles these very functions with numba. ``evaluate`` is the one dispatch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba.extending import register_jitable
+
+from graspsim.tissue import inverse_dynamics
+
+TABLE = 0
+"""u_k = table[k, 0]: feedforward, optimal open loop, one MPC plan."""
+PID = 1
+"""PID on the position error (:mod:`controllers.pid`)."""
+FLDB = 2
+"""Feedback linearization + deadbeat, Eq. 8 (:mod:`controllers.fldb`)."""
+
+
+@register_jitable
+def table_law(params, state, row, y1, y2):
+    """The planned force of this sample, in [N]."""
+    return row[0]
+
+
+@register_jitable
+def pid_law(params, state, row, y1, y2):
+    """PID on the position error; see :mod:`controllers.pid` for params and state layout.
+
+    params = (Kp, Ki, Kd, dt, derivative_mode, filter_alpha, anti_windup, u_max)
+    state  = (integral, previous y1, filtered derivative, started)
+    row    = (x1r, x2r)
+    """
+    kp, ki, kd, dt = params[0], params[1], params[2], params[3]
+    mode, fa, aw, umax = params[4], params[5], params[6], params[7]
+    e = row[0] - y1
+    if mode == 0.0:
+        # derivative of the error from the measured velocity: e' = x2r - y2
+        de = row[1] - y2
+    else:
+        # derivative on the measurement by backward difference (zero on the first sample)
+        dy = 0.0 if state[3] == 0.0 else (y1 - state[1]) / dt
+        de = row[1] - dy
+    # first-order low-pass on the derivative; fa = 0 is no filter
+    state[2] = fa * state[2] + (1.0 - fa) * de if state[3] != 0.0 else de
+    u_unsat = kp * e + ki * state[0] + kd * state[2]
+    # conditional integration: stop integrating while saturated and the error drives further out
+    if aw == 0.0 or (abs(u_unsat) < umax or e * u_unsat < 0.0):
+        state[0] += e * dt
+    state[1] = y1
+    state[3] = 1.0
+    return u_unsat
+
+
+@register_jitable
+def fldb_law(params, state, row, y1, y2):
+    """Eq. 8: u = m (a1 x1 + a2 x2 + a3 r) + d x2 + alpha exp(beta x1) - alpha.
+
+    params = (m, d, alpha, beta, a1, a2, a3); row = (r,)
+    """
+    m, d, alpha, beta = params[0], params[1], params[2], params[3]
+    a1, a2, a3 = params[4], params[5], params[6]
+    v = a1 * y1 + a2 * y2 + a3 * row[0]
+    return inverse_dynamics(y1, y2, v, m, d, alpha, beta)
+
+
+@register_jitable
+def evaluate(kind, params, state, row, y1, y2):
+    """Dispatch on ``kind`` (one of TABLE, PID, FLDB)."""
+    if kind == TABLE:
+        return table_law(params, state, row, y1, y2)
+    if kind == PID:
+        return pid_law(params, state, row, y1, y2)
+    if kind == FLDB:
+        return fldb_law(params, state, row, y1, y2)
+    return np.nan

@@ -1,0 +1,65 @@
+"""The quadratic tracking cost J of Eq. 4 and its three parts.
+
+J = int_{t0}^{tf} q1 (x1 - x1r)^2 + q2 (x2 - x2r)^2 + rho (u - u_r)^2 dt, with
+Q = diag(q1, q2) = I and rho from Eq. 25. The integral is taken consistently
+with the simulation: the control is held over each sample period, so J is the
+sum over samples of the integrand at the sample instant times the period (the
+rectangle rule of a zero-order-hold discretisation). The same
+:func:`stage_cost` serves numpy arrays and CasADi symbols.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from graspsim.params import CostWeights, TissueParams
+
+
+def stage_cost(e1, e2, du, q1, q2, rho):
+    """Integrand of Eq. 4: q1 e1^2 + q2 e2^2 + rho du^2 (numpy or CasADi values)."""
+    return q1 * e1**2 + q2 * e2**2 + rho * du**2
+
+
+@dataclass(frozen=True)
+class Cost:
+    """J of Eq. 4 and its parts; ``total = position + velocity + control``."""
+
+    total: float
+    """J, dimensionless (weights carry the units)."""
+    position: float
+    """int q1 (x1 - x1r)^2 dt."""
+    velocity: float
+    """int q2 (x2 - x2r)^2 dt."""
+    control: float
+    """int rho (u - u_r)^2 dt."""
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def quadratic_cost(
+    position_error: np.ndarray,
+    velocity_error: np.ndarray,
+    control_error: np.ndarray,
+    *,
+    sample_period: float,
+    weights: CostWeights,
+    tissue: TissueParams,
+) -> Cost:
+    """Eq. 4 by the rectangle rule at ``sample_period`` [s] over samples of shape (N,).
+
+    Args:
+        position_error: x1 - x1r (or measured y - x1r) in [m] at each sample.
+        velocity_error: x2 - x2r in [m/s] at each sample.
+        control_error: u - u_r in [N] over each sample period.
+    """
+    q1, q2, rho = weights.position, weights.velocity, weights.rho(tissue)
+    e1 = np.asarray(position_error, dtype=float)
+    e2 = np.asarray(velocity_error, dtype=float)
+    du = np.asarray(control_error, dtype=float)
+    pos = float(q1 * np.dot(e1, e1) * sample_period)
+    vel = float(q2 * np.dot(e2, e2) * sample_period)
+    ctl = float(rho * np.dot(du, du) * sample_period)
+    return Cost(total=pos + vel + ctl, position=pos, velocity=vel, control=ctl)

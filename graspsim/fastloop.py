@@ -1,0 +1,63 @@
+"""The closed loop compiled: measurement, law, actuator and plant at every sample without Python.
+
+One loop body (:func:`_make_segment`) is compiled once per plant: for the ODE
+with :func:`graspsim.plants.ode.ode_sample_step`, for MuJoCo with
+:func:`graspsim.plants.native.mujoco_sample_step`. Both call the same law
+functions as the plain loop of :mod:`graspsim.runner` (:mod:`controllers.laws`),
+so the two paths compute the same numbers; ``tests/test_runner.py`` checks it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from controllers.laws import evaluate
+from graspsim.plants.ode import ode_sample_step
+
+OK = -1
+"""Status of a segment that ran to its end."""
+
+
+def _make_segment(sample_step):
+    def segment(kind, lp, ls, table, k0, k1, x, w, vp, vv, measure_velocity, runaway, plant,
+                xs, ys, us, uas):
+        """Run samples k0..k1-1 from state ``x`` (updated in place); fill the output arrays.
+
+        Returns OK, or the sample index at which the state or the command left the
+        finite range (|x1| > runaway, NaN, inf).
+        """
+        for k in range(k0, k1):
+            y1 = x[0] + vp[k]
+            y2 = x[1] + vv[k] if measure_velocity else np.nan
+            u = evaluate(kind, lp, ls, table[k], y1, y2)
+            ys[k, 0] = y1
+            ys[k, 1] = y2
+            us[k] = u
+            if not np.isfinite(u):
+                return k
+            uas[k] = sample_step(plant, u + w[k], x)
+            xs[k + 1, 0] = x[0]
+            xs[k + 1, 1] = x[1]
+            if not (np.isfinite(x[0]) and np.isfinite(x[1])) or abs(x[0]) > runaway:
+                return k + 1
+        return OK
+
+    return segment
+
+
+ode_segment = njit(cache=True)(_make_segment(ode_sample_step))
+"""The compiled loop on the analytic plant."""
+
+
+_mujoco_segment = None
+
+
+def mujoco_segment():
+    """The compiled loop on MuJoCo (built on first use: it binds the MuJoCo library)."""
+    global _mujoco_segment
+    if _mujoco_segment is None:
+        from graspsim.plants.native import mujoco_sample_step
+
+        _mujoco_segment = njit(_make_segment(mujoco_sample_step))
+    return _mujoco_segment

@@ -1,0 +1,71 @@
+"""Input and output noise streams from one seed (Sec. V: zero-mean, white, Gaussian, uncorrelated).
+
+Noise levels are standard deviations in percent of a full-scale value: of the
+peak force for the input, of the maximum position (73.24 mm) for the measured
+position, of the maximum velocity (73.24 mm/s) for a measured velocity. Each
+draw is held over one sample period. The input and the output streams come
+from independent children of ``numpy.random.SeedSequence(seed)``, and the
+standard normal draws do not depend on the noise level: the same seed gives
+the same realisation, scaled, at every level and for every controller (common
+random numbers, so controllers can be compared seed by seed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspsim.errors import ConfigError, require_nonnegative
+from graspsim.params import TissueParams
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Noise levels, each a standard deviation in [%] of its full-scale value."""
+
+    input_pct: float = 0.0
+    """Input noise std in [%] of the peak force (50 N)."""
+    output_pct: float = 0.0
+    """Output noise std in [%] of the maximum position (and of the maximum velocity)."""
+
+    def __post_init__(self) -> None:
+        require_nonnegative("input_noise", self.input_pct)
+        require_nonnegative("output_noise", self.output_pct)
+
+
+@dataclass(frozen=True)
+class NoiseDraw:
+    """One realisation of every noise stream, in SI units, each of shape (N,)."""
+
+    input: np.ndarray
+    """Force added to the command in [N]."""
+    position: np.ndarray
+    """Added to the measured position in [m]."""
+    velocity: np.ndarray
+    """Added to the measured velocity in [m/s]."""
+
+
+def validate_seed(seed: object) -> int:
+    """Seeds are integers >= 0."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError("seed", seed, "allowed: an integer >= 0")
+    return int(seed)
+
+
+def standard_normals(seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(input (n,), output (n, 2)) standard normal draws from independent children of ``seed``."""
+    seed = validate_seed(seed)
+    input_ss, output_ss = np.random.SeedSequence(seed).spawn(2)
+    z_in = np.random.default_rng(input_ss).standard_normal(n)
+    z_out = np.random.default_rng(output_ss).standard_normal((n, 2))
+    return z_in, z_out
+
+
+def draw_noise(spec: NoiseSpec, n: int, *, seed: int, tissue: TissueParams) -> NoiseDraw:
+    """Noise for ``n`` sample periods at the levels of ``spec``, reproducible from ``seed``."""
+    z_in, z_out = standard_normals(seed, n)
+    s_in = spec.input_pct / 100.0 * tissue.peak_force
+    s_p = spec.output_pct / 100.0 * tissue.max_position
+    s_v = spec.output_pct / 100.0 * tissue.max_velocity
+    return NoiseDraw(input=s_in * z_in, position=s_p * z_out[:, 0], velocity=s_v * z_out[:, 1])

@@ -1,0 +1,123 @@
+"""The MuJoCo plant: ``mjcf/grasper.xml`` with the tissue force added at every RK4 stage.
+
+The MJCF gives the structure (a slide joint, an explicit inertial, a
+force-limited motor); graspsim writes mass, damping, actuator limit, timestep,
+the RK4 integrator and zero gravity from its validated parameters through
+dm_control's ``mjcf`` module, so that one set of parameters drives both
+backends. The exponential tissue force is added by a passive-force callback
+(:mod:`graspsim.plants.callbacks`): ``qfrc_applied`` would be held through the
+RK4 stages, which is wrong for a stiff spring; the callback is evaluated at
+every stage and matches the RK4 ODE to round-off.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from graspsim.errors import ConfigError
+from graspsim.plants import callbacks
+from graspsim.plants.base import PlantBackend
+from graspsim.plants.native import TAG
+
+DEFAULT_MJCF = Path(__file__).resolve().parents[2] / "mjcf" / "grasper.xml"
+"""The grasper model shipped with graspsim."""
+
+
+def load_model(scenario, mjcf_path: str | Path | None = None) -> mujoco.MjModel:
+    """Compile the grasper for ``scenario``: its tissue, its actuator limit, its physics step."""
+    from dm_control import mjcf
+
+    path = Path(mjcf_path) if mjcf_path is not None else DEFAULT_MJCF
+    if not path.is_file():
+        raise ConfigError("mjcf", str(path), "allowed: the path of an existing MJCF file")
+    try:
+        root = mjcf.from_path(str(path))
+    except Exception as exc:  # dm_control raises several types for a bad file
+        raise ConfigError("mjcf", str(path), f"allowed: a valid MJCF file ({_first_line(exc)})") from None
+    tissue, conv = scenario.tissue, scenario.conventions
+    joints = root.find_all("joint")
+    motors = root.find_all("actuator")
+    slides = [j for j in joints if j.type == "slide"]
+    if len(joints) != 1 or len(slides) != 1 or len(motors) != 1:
+        raise ConfigError(
+            "mjcf", str(path), "allowed: a model with exactly one slide joint and one actuator on it"
+        )
+    joint, motor = slides[0], motors[0]
+    body = joint.parent
+    if body.inertial is None:
+        raise ConfigError("mjcf", str(path), "allowed: a jaw body with an explicit <inertial>")
+    body.inertial.mass = tissue.mass
+    joint.damping = tissue.damping
+    joint.armature = 0.0
+    motor.forcelimited = "true"
+    motor.forcerange = [-tissue.peak_force, tissue.peak_force]
+    root.option.timestep = conv.step
+    root.option.integrator = "RK4"
+    root.option.gravity = [0.0, 0.0, 0.0]
+    root.size.nuserdata = max(3, root.size.nuserdata or 0)
+    try:
+        model = mujoco.MjModel.from_xml_string(root.to_xml_string())
+    except ValueError as exc:
+        raise ConfigError("mjcf", str(path), f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
+    return model
+
+
+def _first_line(exc: Exception) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
+class MujocoPlant(PlantBackend):
+    """The jaw in MuJoCo; ``tissue_callback`` is ``"native"`` (compiled) or ``"python"``."""
+
+    name = "mujoco"
+
+    def __init__(self, scenario, *, mjcf_path=None, tissue_callback: str = "native") -> None:
+        if tissue_callback not in callbacks.CALLBACKS:
+            raise ConfigError(
+                "tissue_callback", tissue_callback, "allowed: one of " + ", ".join(callbacks.CALLBACKS)
+            )
+        self.model = load_model(scenario, mjcf_path)
+        self.data = mujoco.MjData(self.model)
+        self._userdata = (TAG, scenario.tissue.alpha, scenario.tissue.beta)
+        self.data.userdata[:3] = self._userdata
+        self.substeps = scenario.conventions.substeps
+        self.tissue_callback = tissue_callback
+        callbacks.acquire(tissue_callback)
+        self._open = True
+        self._x = np.zeros(2)
+
+    def reset(self, x0=(0.0, 0.0)) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.userdata[:3] = self._userdata
+        self.data.qpos[0], self.data.qvel[0] = float(x0[0]), float(x0[1])
+        self._x[:] = x0
+
+    def step(self, force: float) -> float:
+        d = self.data
+        d.ctrl[0] = force
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, d)
+        return float(d.actuator_force[0])
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.array([self.data.qpos[0], self.data.qvel[0]])
+
+    def fast_segment(self):
+        from graspsim.fastloop import mujoco_segment
+
+        d = self.data
+        plant = (self.model._address, d._address, d.ctrl, d.qpos, d.qvel, d.actuator_force, self.substeps)
+        self._x[:] = self.state
+        return mujoco_segment(), plant, self._x
+
+    def close(self) -> None:
+        if getattr(self, "_open", False):
+            self._open = False
+            callbacks.release()
+
+    def __del__(self) -> None:
+        self.close()

@@ -1,0 +1,135 @@
+"""The conventions the paper leaves open, as one record, and the ``paper`` preset (Sec. V).
+
+The paper does not state its sample period, which state its cost integrates,
+what a feedback controller measures, or whether its control term uses the
+commanded or the applied force. Each is a named option here, recorded with
+every result. The ``paper`` preset picks the values its numbers imply:
+
+* ``sample_period = 1e-4`` s: at 1 ms the input-noise costs come out 6-10x the
+  paper's; at 0.1 ms they match;
+* ``cost_state = "measured"``: the position term of Eq. 4 uses the measured
+  output y = h(x) + noise (Eq. 2-3: the output is the position; the velocity
+  term uses the true velocity). Open loop under 5 % output noise then costs
+  about (0.05 x 73.24 mm)^2 x 20 s = 2.69e-4, the paper's figure;
+* ``cost_control = "applied"``: the control term uses the force actually
+  applied (command + input noise, after the actuator limit): FLDB's 5 %
+  input-noise cost, 3.77e-4, is its noise-free cost plus rho (2.5 N)^2 x 20 s;
+* ``measurement = "position_velocity"``: feedback controllers receive position
+  and velocity, each with output noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+from graspsim.errors import ConfigError, require_choice, require_positive
+from graspsim.noise import NoiseSpec, validate_seed
+from graspsim.params import CostWeights, TissueParams
+from graspsim.reference import Reference, ReferenceSpec
+
+COST_STATES = ("measured", "true")
+COST_CONTROLS = ("applied", "commanded")
+MEASUREMENTS = ("position_velocity", "position")
+
+
+@dataclass(frozen=True)
+class Conventions:
+    """Open conventions of the simulation and the cost."""
+
+    sample_period: float = 1e-4
+    """Period of control and of noise, in [s]; the control is held over it."""
+    physics_step: float | None = None
+    """Integration step in [s]; must divide ``sample_period`` exactly. None: the sample period."""
+    cost_state: str = "measured"
+    """Position term of J on the ``"measured"`` output or on the ``"true"`` state."""
+    cost_control: str = "applied"
+    """Control term of J on the ``"applied"`` force or on the ``"commanded"`` one."""
+    measurement: str = "position_velocity"
+    """What feedback controllers receive: ``"position_velocity"`` or ``"position"`` only."""
+    runaway_position: float = 1.0
+    """A run whose |x1| exceeds this, in [m], has diverged and stops with an error."""
+
+    def __post_init__(self) -> None:
+        require_positive("sample_period", self.sample_period)
+        if self.physics_step is not None:
+            require_positive("physics_step", self.physics_step)
+        require_choice("cost_state", self.cost_state, COST_STATES)
+        require_choice("cost_control", self.cost_control, COST_CONTROLS)
+        require_choice("measurement", self.measurement, MEASUREMENTS)
+        require_positive("runaway_position", self.runaway_position)
+        _ = self.substeps
+
+    @property
+    def step(self) -> float:
+        """The physics step in [s]."""
+        return self.sample_period if self.physics_step is None else self.physics_step
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per sample period (dm_control's ``compute_n_steps``): a whole number."""
+        ratio = self.sample_period / self.step
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+            raise ConfigError(
+                "physics_step",
+                self.step,
+                f"allowed: a step that divides sample_period = {self.sample_period:g} s a whole "
+                f"number of times (the ratio is {ratio:.9g})",
+            )
+        return n
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one run needs but the controller and the backend."""
+
+    tissue: TissueParams = field(default_factory=TissueParams)
+    weights: CostWeights = field(default_factory=CostWeights)
+    reference_spec: ReferenceSpec = field(default_factory=ReferenceSpec)
+    conventions: Conventions = field(default_factory=Conventions)
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        validate_seed(self.seed)
+
+    @property
+    def reference(self) -> Reference:
+        return Reference(self.reference_spec, self.tissue)
+
+    @property
+    def n_samples(self) -> int:
+        """Sample periods in [0, t_final): the run has this many control updates."""
+        n = self.reference_spec.t_final / self.conventions.sample_period
+        k = round(n)
+        if abs(n - k) > 1e-9 * n:
+            raise ConfigError(
+                "sample_period",
+                self.conventions.sample_period,
+                f"allowed: a period that divides t_final = {self.reference_spec.t_final:g} s",
+            )
+        return k
+
+    def with_noise(self, input_pct: float, output_pct: float, seed: int | None = None) -> "Scenario":
+        return replace(
+            self, noise=NoiseSpec(input_pct, output_pct), seed=self.seed if seed is None else seed
+        )
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["conventions"]["physics_step"] = self.conventions.step
+        d["weights"]["control"] = self.weights.rho(self.tissue)
+        return d
+
+
+PRESETS: dict[str, Conventions] = {
+    "paper": Conventions(),
+    # The same with the 1 ms period an engineer might first reach for: shows what the period changes.
+    "coarse": Conventions(sample_period=1e-3),
+}
+
+
+def preset(name: str) -> Conventions:
+    """The conventions of a named preset."""
+    require_choice("preset", name, tuple(PRESETS))
+    return PRESETS[name]

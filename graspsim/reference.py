@@ -1,0 +1,116 @@
+"""The ramp-hold-ramp grasp reference with smooth corners (Sec. II-B, Fig. 2) and u_r(t) (Eq. 5).
+
+Each ramp is a *linear segment with parabolic blends* (LSPB), the textbook
+robot trajectory: constant acceleration for ``corner_width`` seconds, constant
+velocity, constant deceleration for ``corner_width`` seconds. Position and
+velocity are continuous; acceleration is piecewise constant. With the paper's
+defaults the jaw is at rest at 0 until t = 0, reaches the hold at t = 1 s,
+holds on [1, 9] s where the tissue force is half the peak (46.21 mm for liver),
+returns to 0 at t = 10 s and rests there until t_f = 20 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspsim.errors import ConfigError, require_nonnegative, require_positive
+from graspsim.params import TissueParams
+from graspsim.tissue import steady_input, steady_position
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """Timing and level of the ramp-hold-ramp reference, in [s] and a fraction of the peak force."""
+
+    hold_force_fraction: float = 0.5
+    """Hold where the tissue force is this fraction of the peak force (Sec. II-B: 50 %)."""
+    ramp_up_start: float = 0.0
+    """Time the jaw starts to close, in [s]."""
+    hold_start: float = 1.0
+    """Time the hold level is reached, in [s] (Fig. 2: hold on [1, 9] s)."""
+    hold_end: float = 9.0
+    """Time the jaw starts to open, in [s]."""
+    ramp_down_end: float = 10.0
+    """Time the jaw is back at 0, in [s]."""
+    corner_width: float = 0.3
+    """Blend time of each smooth corner, in [s]; at most half a ramp's duration."""
+    t_final: float = 20.0
+    """End of the run and of the cost integral, t_f in [s] (Sec. V)."""
+
+    def __post_init__(self) -> None:
+        f = self.hold_force_fraction
+        if not isinstance(f, (int, float)) or not (0.0 < f < 1.0):
+            raise ConfigError("reference.hold_force_fraction", f, "allowed: a number in (0, 1)")
+        require_nonnegative("reference.ramp_up_start", self.ramp_up_start)
+        require_positive("reference.corner_width", self.corner_width)
+        require_positive("reference.t_final", self.t_final)
+        times = (self.ramp_up_start, self.hold_start, self.hold_end, self.ramp_down_end, self.t_final)
+        names = ("ramp_up_start", "hold_start", "hold_end", "ramp_down_end", "t_final")
+        for (a, na), (b, nb) in zip(zip(times, names), zip(times[1:], names[1:])):
+            if not b >= a or (nb in ("hold_start", "ramp_down_end") and not b > a):
+                raise ConfigError(f"reference.{nb}", b, f"allowed: a time after reference.{na} = {a}")
+        shortest = min(self.hold_start - self.ramp_up_start, self.ramp_down_end - self.hold_end)
+        if self.corner_width > shortest / 2:
+            raise ConfigError(
+                "reference.corner_width",
+                self.corner_width,
+                f"allowed: a width in (0, {shortest / 2:g}] s, half the shortest ramp",
+            )
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference trajectory x_r(t) = (x1r, x2r), its acceleration and u_r(t)."""
+
+    spec: ReferenceSpec
+    tissue: TissueParams
+
+    @property
+    def hold_position(self) -> float:
+        """Hold level in [m]: the position where the tissue force is the hold fraction of the peak."""
+        t = self.tissue
+        return float(steady_position(self.spec.hold_force_fraction * t.peak_force, t.alpha, t.beta))
+
+    def _ramps(self):
+        s, p = self.spec, self.hold_position
+        return ((s.ramp_up_start, s.hold_start, p), (s.hold_end, s.ramp_down_end, -p))
+
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x1r [m], x2r [m/s], x1r'' [m/s^2]) at times ``t`` [s], each of the shape of ``t``."""
+        t = np.asarray(t, dtype=float)
+        pos = np.zeros_like(t)
+        vel = np.zeros_like(t)
+        acc = np.zeros_like(t)
+        tb = self.spec.corner_width
+        for t0, t1, rise in self._ramps():
+            T = t1 - t0
+            V = rise / (T - tb)
+            A = V / tb
+            tau = t - t0
+            blend_in = (tau > 0) & (tau < tb)
+            cruise = (tau >= tb) & (tau <= T - tb)
+            blend_out = (tau > T - tb) & (tau < T)
+            done = tau >= T
+            rest = T - tau
+            pos += np.select(
+                [blend_in, cruise, blend_out, done],
+                [0.5 * A * tau**2, V * (tau - 0.5 * tb), rise - 0.5 * A * rest**2, rise],
+                0.0,
+            )
+            vel += np.select([blend_in, cruise, blend_out], [A * tau, V, A * rest], 0.0)
+            acc += np.select([blend_in, blend_out], [A, -A], 0.0)
+        return pos, vel, acc
+
+    def position(self, t) -> np.ndarray:
+        """x1r(t) in [m]."""
+        return self.evaluate(t)[0]
+
+    def velocity(self, t) -> np.ndarray:
+        """x2r(t) = d x1r/dt in [m/s] (exact derivative)."""
+        return self.evaluate(t)[1]
+
+    def steady_input(self, t) -> np.ndarray:
+        """u_r(t) = alpha (exp(beta x1r(t)) - 1) in [N], Eq. 5."""
+        return steady_input(self.position(t), self.tissue.alpha, self.tissue.beta)
