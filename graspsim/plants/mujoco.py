@@ -12,6 +12,7 @@ every stage and matches the RK4 ODE to round-off.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import mujoco
@@ -26,8 +27,10 @@ DEFAULT_MJCF = Path(__file__).resolve().parents[2] / "mjcf" / "grasper.xml"
 """The grasper model shipped with graspsim."""
 
 
-def load_model(scenario, mjcf_path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile the grasper for ``scenario``: its tissue, its actuator limit, its physics step."""
+def grasper_xml(scenario, mjcf_path: str | Path | None = None) -> str:
+    """The grasper MJCF for ``scenario`` (its tissue, actuator limit and physics step), as a string."""
+    # dm_control picks an OpenGL backend at import; the jaw needs none (headless rollouts).
+    os.environ.setdefault("MUJOCO_GL", "disable")
     from dm_control import mjcf
 
     path = Path(mjcf_path) if mjcf_path is not None else DEFAULT_MJCF
@@ -58,11 +61,16 @@ def load_model(scenario, mjcf_path: str | Path | None = None) -> mujoco.MjModel:
     root.option.integrator = "RK4"
     root.option.gravity = [0.0, 0.0, 0.0]
     root.size.nuserdata = max(3, root.size.nuserdata or 0)
+    return root.to_xml_string()
+
+
+def load_model(scenario, mjcf_path: str | Path | None = None) -> mujoco.MjModel:
+    """Compile the grasper for ``scenario``: its tissue, its actuator limit, its physics step."""
+    xml = grasper_xml(scenario, mjcf_path)
     try:
-        model = mujoco.MjModel.from_xml_string(root.to_xml_string())
+        return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise ConfigError("mjcf", str(path), f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
-    return model
+        raise ConfigError("mjcf", str(mjcf_path or DEFAULT_MJCF), f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
 
 
 def _first_line(exc: Exception) -> str:

@@ -1,0 +1,1 @@
+"""One module per ``graspsim`` subcommand; shared option parsing in :mod:`graspsim.commands.common`."""

@@ -1,0 +1,173 @@
+"""Options shared by several subcommands: scenario, noise, preset, output folder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import tempfile
+import tomllib
+from contextlib import contextmanager
+from dataclasses import fields, replace
+from pathlib import Path
+
+from graspsim.errors import ConfigError
+from graspsim.noise import NoiseSpec
+from graspsim.params import CostWeights, TissueParams
+from graspsim.presets import PRESETS, Scenario, preset
+from graspsim.reference import ReferenceSpec
+
+
+def number(text: str) -> float:
+    """argparse type: a finite float."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: a finite number")
+    return value
+
+
+def percent(text: str) -> float:
+    """argparse type: a noise level in percent, >= 0."""
+    value = number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: a percentage >= 0")
+    return value
+
+
+def natural(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer >= 0") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer >= 0")
+    return value
+
+
+def positive_int(text: str) -> int:
+    value = natural(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer >= 1")
+    return value
+
+
+def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    """--preset, --config, tissue and reference overrides, conventions."""
+    g = p.add_argument_group("scenario (defaults: the paper's)")
+    g.add_argument("--preset", default="paper", help=f"conventions preset: {', '.join(PRESETS)} (default paper)")
+    g.add_argument("--config", type=Path, help="TOML file with [tissue], [reference], [conventions], [weights] tables")
+    for f in fields(TissueParams):
+        g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"tissue:{f.name}", type=number,
+                       help=f"tissue {f.name} (default {f.default})")
+    for f in fields(ReferenceSpec):
+        g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"reference:{f.name}", type=number,
+                       help=f"reference {f.name} (default {f.default})")
+    g.add_argument("--sample-period", dest="conventions:sample_period", type=number, help="control and noise period in s")
+    g.add_argument("--physics-step", dest="conventions:physics_step", type=number, help="integration step in s (divides the period)")
+    g.add_argument("--cost-state", dest="conventions:cost_state", help="measured | true")
+    g.add_argument("--cost-control", dest="conventions:cost_control", help="applied | commanded")
+    g.add_argument("--measurement", dest="conventions:measurement", help="position_velocity | position")
+
+
+def add_noise_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--input-noise", type=percent, default=0.0, help="input noise std in %% of the peak force")
+    p.add_argument("--output-noise", type=percent, default=0.0, help="output noise std in %% of the max position")
+    p.add_argument("--seed", type=natural, default=0, help="seed of the noise streams (default 0)")
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The Scenario the options describe: preset, then TOML config, then flags."""
+    conv = preset(args.preset)
+    tissue_kw: dict = {}
+    ref_kw: dict = {}
+    conv_kw: dict = {}
+    weight_kw: dict = {}
+    if getattr(args, "config", None) is not None:
+        path = args.config
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise ConfigError("--config", str(path), "allowed: an existing TOML file") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError("--config", str(path), f"allowed: valid TOML ({exc})") from None
+        known = {"tissue": TissueParams, "reference": ReferenceSpec, "conventions": type(conv), "weights": CostWeights}
+        for table, value in data.items():
+            if table not in known or not isinstance(value, dict):
+                raise ConfigError("--config", table, "allowed tables: " + ", ".join(known))
+            names = {f.name for f in fields(known[table])}
+            for key in value:
+                if key not in names:
+                    raise ConfigError(f"--config [{table}]", key, "allowed keys: " + ", ".join(sorted(names)))
+        tissue_kw.update(data.get("tissue", {}))
+        ref_kw.update(data.get("reference", {}))
+        conv_kw.update(data.get("conventions", {}))
+        weight_kw.update(data.get("weights", {}))
+    for key, value in vars(args).items():
+        if value is None:
+            continue
+        group, _, name = key.partition(":")
+        target = {"tissue": tissue_kw, "reference": ref_kw, "conventions": conv_kw}.get(group)
+        if name and target is not None:
+            target[name] = value
+    noise = NoiseSpec(getattr(args, "input_noise", 0.0), getattr(args, "output_noise", 0.0))
+    return Scenario(
+        tissue=TissueParams(**tissue_kw),
+        weights=CostWeights(**weight_kw),
+        reference_spec=ReferenceSpec(**ref_kw),
+        conventions=replace(conv, **conv_kw),
+        noise=noise,
+        seed=getattr(args, "seed", 0),
+    )
+
+
+def check_output_dir(path: Path) -> Path:
+    """Refuse an output folder that cannot be created or written."""
+    path = Path(path)
+    parent = path if path.exists() else path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if path.exists() and not path.is_dir():
+        raise ConfigError("--out", str(path), "allowed: a folder (this is a file)")
+    try:  # the only reliable test (root passes os.access everywhere): make and remove a folder
+        probe = tempfile.mkdtemp(prefix=".graspsim-probe.", dir=parent)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise ConfigError("--out", str(path), f"allowed: a folder that can be written ({exc.strerror})") from None
+    return path
+
+
+@contextmanager
+def atomic_dir(path: Path):
+    """Yield a temporary folder beside ``path``; move its files into ``path`` only on success."""
+    path = check_output_dir(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        yield tmp
+        path.mkdir(parents=True, exist_ok=True)
+        for item in tmp.iterdir():
+            os.replace(item, path / item.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_json(path: Path, obj) -> None:
+    Path(path).write_text(json.dumps(obj, indent=2, sort_keys=True, default=_jsonable) + "\n")
+
+
+def _jsonable(obj):
+    import numpy as np
+
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")

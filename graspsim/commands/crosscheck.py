@@ -1,0 +1,45 @@
+"""``graspsim crosscheck``: the analytic ODE against MuJoCo, largest deviation per signal."""
+
+from __future__ import annotations
+
+import json
+
+from graspsim.commands.common import add_noise_options, add_scenario_options, scenario_from_args
+
+
+def add_parser(sub):
+    p = sub.add_parser("crosscheck", help="run controllers on both backends and print the largest deviations")
+    p.add_argument("--controllers", nargs="+", help="controllers to check (default: every registered one)")
+    add_noise_options(p)
+    add_scenario_options(p)
+    p.add_argument("--tissue-callback", default="native", help="mujoco tissue force: native | python")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(input_noise=5.0, output_noise=5.0)
+    return p
+
+
+def main(args) -> int:
+    from controllers import available
+    from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
+    from graspsim.errors import ConfigError
+
+    names = args.controllers or list(available())
+    for name in names:
+        if name not in available():
+            raise ConfigError("--controllers", name, "allowed: " + ", ".join(available()))
+    scenario = scenario_from_args(args)
+    rows = [compare(n, scenario, plant_options={"tissue_callback": args.tissue_callback}) for n in names]
+    if args.json:
+        print(json.dumps({
+            "input_noise": scenario.noise.input_pct, "output_noise": scenario.noise.output_pct, "seed": scenario.seed,
+            "tolerance": {"position_m": POSITION_TOLERANCE, "velocity_m_s": VELOCITY_TOLERANCE},
+            "rows": [{**r.__dict__, "ok": r.ok} for r in rows],
+        }))
+    else:
+        print(f"ODE vs MuJoCo, {scenario.reference_spec.t_final:g} s at {scenario.conventions.sample_period:g} s, "
+              f"noise {scenario.noise.input_pct:g}% in / {scenario.noise.output_pct:g}% out, seed {scenario.seed}")
+        print(f"{'controller':<12} {'max|dx1| m':>12} {'max|dx2| m/s':>13} {'max|du| N':>11} {'rel dJ':>10}  ok")
+        for r in rows:
+            print(f"{r.controller:<12} {r.position:12.3e} {r.velocity:13.3e} {r.applied_force:11.3e} {r.cost_rel:10.2e}  {'yes' if r.ok else 'NO'}")
+        print(f"bounds: {POSITION_TOLERANCE:g} m, {VELOCITY_TOLERANCE:g} m/s")
+    return 0 if all(r.ok for r in rows) else 1

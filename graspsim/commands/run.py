@@ -1,0 +1,109 @@
+"""``graspsim run``: one closed-loop run; prints J, optionally writes the trajectory."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from graspsim.commands.common import (
+    add_noise_options,
+    add_scenario_options,
+    atomic_dir,
+    check_output_dir,
+    scenario_from_args,
+    write_json,
+)
+
+
+def add_parser(sub):
+    p = sub.add_parser("run", help="run one controller on one backend and print J (Eq. 4)")
+    p.add_argument("--controller", default="feedforward", help="controller name (see --list)")
+    p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
+    add_noise_options(p)
+    add_scenario_options(p)
+    p.add_argument("--mjcf", type=Path, help="MJCF model for the mujoco backend (default mjcf/grasper.xml)")
+    p.add_argument("--tissue-callback", default="native", help="mujoco tissue force: native | python")
+    p.add_argument("--plain", action="store_true", help="run the plain Python loop instead of the compiled one")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", type=Path, help="folder for trajectory.csv and config.json")
+    p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd) of the run")
+    p.add_argument("--list", action="store_true", help="list the controllers and exit")
+    return p
+
+
+def run_options(args) -> dict:
+    """Plant options from the command line."""
+    opts = {}
+    if args.backend == "mujoco":
+        opts = {"tissue_callback": args.tissue_callback}
+        if args.mjcf is not None:
+            opts["mjcf_path"] = args.mjcf
+    return opts
+
+
+def summary(rollout, scenario) -> dict:
+    """The JSON record of one run."""
+    return {
+        "controller": rollout.controller,
+        "backend": rollout.backend,
+        "input_noise": scenario.noise.input_pct,
+        "output_noise": scenario.noise.output_pct,
+        "seed": scenario.seed,
+        "conventions": scenario.as_dict()["conventions"],
+        "cost_convention": rollout.cost_convention,
+        "J": rollout.cost.total,
+        "cost": rollout.cost.as_dict(),
+        "costs": {k: c.as_dict() for k, c in rollout.costs.items()},
+        "path": rollout.path,
+        "wall_time_s": rollout.wall_time,
+    }
+
+
+def write_trajectory(path: Path, r) -> None:
+    """trajectory.csv: t, x1, x2, x1_ref, x2_ref, y, u_cmd, u_applied (one row per sample, SI units)."""
+    n = r.u_cmd.shape[0]
+    cols = np.column_stack([r.t[:n], r.x[:n, 0], r.x[:n, 1], r.x_ref[:n, 0], r.x_ref[:n, 1], r.y[:, 0], r.u_cmd, r.u_applied])
+    np.savetxt(path, cols, delimiter=",", header="t,x1,x2,x1_ref,x2_ref,y,u_cmd,u_applied", comments="", fmt="%.17g")
+
+
+def main(args) -> int:
+    from controllers import available, make
+    from graspsim.errors import ConfigError
+    from graspsim.plants import BACKENDS
+    from graspsim.runner import run
+
+    if args.list:
+        print("\n".join(available()))
+        return 0
+    if args.controller not in available():
+        raise ConfigError("--controller", args.controller, "allowed: one of " + ", ".join(available()))
+    if args.backend not in BACKENDS:
+        raise ConfigError("--backend", args.backend, "allowed: one of " + ", ".join(BACKENDS))
+    if args.out is not None:
+        check_output_dir(args.out)
+    scenario = scenario_from_args(args)
+    controller = make(args.controller)
+    rollout = run(controller, scenario, backend=args.backend, fast=False if args.plain else None, plant_options=run_options(args))
+    record = summary(rollout, scenario)
+    if args.out is not None:
+        with atomic_dir(args.out) as tmp:
+            write_trajectory(tmp / "trajectory.csv", rollout)
+            write_json(tmp / "config.json", {**rollout.config, "result": record})
+    if args.rerun is not None:
+        from graspsim.viz import recording
+
+        recording.save_rollouts(args.rerun, {("run", rollout.controller): rollout})
+    if args.json:
+        print(json.dumps(record, default=float))
+    else:
+        other = "true" if rollout.cost_convention == "measured" else "measured"
+        c = rollout.cost
+        print(
+            f"{rollout.controller} on {rollout.backend}: J = {c.total:.4e} "
+            f"(position {c.position:.3e}, velocity {c.velocity:.3e}, control {c.control:.3e}; "
+            f"state term on the {rollout.cost_convention} output); "
+            f"J on the {other} state = {rollout.costs[other].total:.4e}"
+        )
+    return 0

@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from graspsim.errors import ConfigError
+from graspsim.noise import NoiseSpec, draw_noise
+from graspsim.params import TissueParams
+
+N = 200_000
+
+
+def test_noise_levels_match_their_full_scales():
+    # the sample std has relative standard error 1/sqrt(2N) = 0.16 %; 1 % is six of them
+    t = TissueParams()
+    d = draw_noise(NoiseSpec(5.0, 5.0), N, seed=3, tissue=t)
+    assert np.std(d.input) == pytest.approx(0.05 * 50.0, rel=0.01)
+    assert np.std(d.position) == pytest.approx(0.05 * t.max_position, rel=0.01)
+    assert np.std(d.velocity) == pytest.approx(0.05 * t.max_velocity, rel=0.01)
+    for s in (d.input, d.position):
+        assert abs(np.mean(s)) < 5 * np.std(s) / np.sqrt(N)
+    # independent streams: |correlation| below 5 standard errors (1/sqrt(N))
+    assert abs(np.corrcoef(d.input, d.position)[0, 1]) < 5 / np.sqrt(N)
+    assert abs(np.corrcoef(d.position, d.velocity)[0, 1]) < 5 / np.sqrt(N)
+
+
+def test_same_seed_same_arrays_other_seed_differs():
+    t = TissueParams()
+    a = draw_noise(NoiseSpec(1.0, 2.0), 1000, seed=7, tissue=t)
+    b = draw_noise(NoiseSpec(1.0, 2.0), 1000, seed=7, tissue=t)
+    c = draw_noise(NoiseSpec(1.0, 2.0), 1000, seed=8, tissue=t)
+    assert np.array_equal(a.input, b.input) and np.array_equal(a.position, b.position)
+    assert not np.array_equal(a.input, c.input)
+
+
+def test_common_random_numbers_across_levels():
+    t = TissueParams()
+    a = draw_noise(NoiseSpec(1.0, 1.0), 100, seed=1, tissue=t)
+    b = draw_noise(NoiseSpec(4.0, 1.0), 100, seed=1, tissue=t)
+    np.testing.assert_allclose(b.input, 4.0 * a.input, rtol=1e-15)
+
+
+@pytest.mark.parametrize("kw", [{"input_pct": -1.0}, {"output_pct": float("nan")}])
+def test_bad_noise_refused(kw):
+    with pytest.raises(ConfigError):
+        NoiseSpec(**kw)
+
+
+def test_bad_seed_refused():
+    with pytest.raises(ConfigError, match="seed"):
+        draw_noise(NoiseSpec(), 10, seed=-1, tissue=TissueParams())

@@ -1,0 +1,103 @@
+"""The closed-loop runner: fast path = plain path, exact tracking, conventions, errors."""
+
+import numpy as np
+import pytest
+
+from controllers import make
+from controllers.base import CompiledLaw, Controller
+from controllers import laws
+from graspsim.errors import SimulationDiverged
+from graspsim.presets import Conventions, Scenario
+from graspsim.runner import run
+
+
+@pytest.mark.parametrize("backend", ["ode", "mujoco"])
+def test_compiled_loop_equals_plain_loop(backend, short):
+    # the same operations in the same order, compiled or not: equal to the last few ulps
+    sc = short.with_noise(5.0, 5.0, seed=11)
+    fast = run(make("feedforward"), sc, backend=backend, fast=True)
+    plain = run(make("feedforward"), sc, backend=backend, fast=False)
+    assert fast.path == "fast" and plain.path == "plain"
+    np.testing.assert_allclose(fast.x, plain.x, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(fast.u_applied, plain.u_applied)
+    assert fast.cost.total == pytest.approx(plain.cost.total, rel=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["ode", "mujoco"])
+def test_feedforward_tracks_the_reference_exactly_without_noise(backend, paper):
+    # Eq. 1 along the reference, held at each period's midpoint: the tracking error is the
+    # O(dt^2) error of the held force (~3e-10 m here), so the state part of J is ~1e-16,
+    # round-off compared with the control part (5e-7) and with every controller's J.
+    r = run(make("feedforward"), paper, backend=backend)
+    assert np.max(np.abs(r.x[:, 0] - r.x_ref[:, 0])) < 1e-9
+    assert r.cost.position + r.cost.velocity < 1e-14
+    assert r.cost.control > 1e-7
+
+
+def test_feedforward_error_is_second_order_in_the_period(short):
+    # halving dt divides the held-force error, and so the tracking error, by 4 (+-20 %)
+    errs = []
+    for dt in (4e-4, 2e-4):
+        sc = Scenario(reference_spec=short.reference_spec, conventions=Conventions(sample_period=dt))
+        r = run(make("feedforward"), sc)
+        errs.append(np.max(np.abs(r.x[:, 0] - r.x_ref[:, 0])))
+    assert errs[0] / errs[1] == pytest.approx(4.0, rel=0.2)
+
+
+def test_measured_cost_adds_the_output_noise_power(paper):
+    # Open loop ignores the measurement, so J_measured - J_true is sum (n^2 + 2 e n) dt
+    # = (0.05 x 73.24 mm)^2 x 20 s = 2.68e-4 (the paper's OLOPT output-noise figure) up
+    # to the sample's relative std sqrt(2/N) = 0.3 %; 1.5 % allows five of them.
+    r = run(make("feedforward"), paper.with_noise(0.0, 5.0, seed=5))
+    expected = (0.05 * paper.tissue.max_position) ** 2 * 20.0
+    assert r.costs["measured"].total - r.costs["true"].total == pytest.approx(expected, rel=0.015)
+    assert r.cost is r.costs["measured"]
+
+
+def test_applied_control_convention_counts_the_input_noise(paper):
+    # Applied force = command + noise: the control term gains rho * (2.5 N)^2 * 20 s
+    sc = paper.with_noise(5.0, 0.0, seed=6)
+    applied = run(make("feedforward"), sc)
+    commanded = run(make("feedforward"), Scenario(conventions=Conventions(cost_control="commanded"), noise=sc.noise, seed=6))
+    rho = paper.weights.rho(paper.tissue)
+    extra = applied.cost.control - commanded.cost.control
+    assert extra == pytest.approx(rho * 2.5**2 * 20.0, rel=0.015)
+
+
+def test_same_seed_same_numbers(short):
+    sc = short.with_noise(3.0, 3.0, seed=9)
+    a = run(make("feedforward"), sc)
+    b = run(make("feedforward"), sc)
+    assert a.cost == b.cost and np.array_equal(a.x, b.x)
+
+
+class _Runaway(Controller):
+    has_compiled = True
+
+    def reset(self, scenario):
+        self.table = np.full((scenario.n_samples, 1), -5000.0)
+
+    def act(self, k, t, y):
+        return -5000.0
+
+    def compiled(self, k, t, y):
+        return CompiledLaw(laws.TABLE, np.zeros(1), np.zeros(1), self.table, self.table.shape[0])
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_blow_up_stops_with_time_and_state(fast, short):
+    # pulling the jaw out of the tissue (which can resist with at most alpha = 25 N) runs away
+    sc = Scenario(tissue=type(short.tissue)(peak_force=1e4), reference_spec=short.reference_spec)
+    with pytest.raises(SimulationDiverged) as err:
+        run(_Runaway(), sc, fast=fast)
+    assert err.value.time > 0 and abs(err.value.state[0]) > 1.0
+    assert "t=" in str(err.value) and "x1=" in str(err.value)
+
+
+def test_rollout_records_what_was_applied(short):
+    r = run(make("feedforward"), short.with_noise(5.0, 5.0, seed=1))
+    n = short.n_samples
+    assert r.x.shape == (n + 1, 2) and r.y.shape == (n, 2) and r.u_cmd.shape == (n,)
+    np.testing.assert_allclose(r.u_applied, np.clip(r.u_cmd + r.noise.input, -50, 50), rtol=0, atol=0)
+    np.testing.assert_array_equal(r.y[:, 0], r.x[:-1, 0] + r.noise.position)
+    assert r.config["scenario"]["conventions"]["sample_period"] == 1e-4
