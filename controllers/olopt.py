@@ -1,0 +1,263 @@
+"""Optimal open-loop control (OLOPT, Sec. IV-C, Eq. 12-23) and its Pontryagin cross-checks.
+
+:class:`OptimalOpenLoop` solves min J over [0, t_f] with x(0) = x(t_f) = 0 (Eq. 18)
+by the direct collocation of :mod:`controllers.transcription` (input unconstrained
+by default, as in the paper) and applies the solution as a table: each control
+value is held over the samples of its interval. Solutions are cached by their
+inputs (in memory, and optionally as ``.npz`` files in ``cache_dir``), so a sweep
+never solves the same problem twice.
+
+Two independent checks of optimality:
+
+* :func:`pontryagin_residual`: the costates recovered from the NLP multipliers
+  satisfy Eq. 23, u - u_r = -lambda2 / (2 rho m);
+* :func:`solve_pontryagin_bvp`: the indirect method, Eq. 19-22 with u eliminated
+  by Eq. 23, solved as a two-point BVP by ``scipy.integrate.solve_bvp``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from controllers import laws
+from controllers.base import CompiledLaw, Controller, register
+from controllers.transcription import (
+    CollocationSolution,
+    TranscriptionOptions,
+    problem,
+    samples_per_interval,
+)
+from graspsim.cost import stage_cost
+from graspsim.errors import ConfigError, SolverError, require_positive
+from graspsim.tissue import acceleration, tissue_stiffness
+
+_CACHE: dict[str, dict] = {}
+
+
+def _key(scenario, options: TranscriptionOptions, input_limit) -> str:
+    spec = {
+        "tissue": asdict(scenario.tissue),
+        "weights": asdict(scenario.weights),
+        "rho": scenario.weights.rho(scenario.tissue),
+        "reference": asdict(scenario.reference_spec),
+        "transcription": asdict(options),
+        "input_limit": input_limit,
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def solve_open_loop(
+    scenario,
+    *,
+    options: TranscriptionOptions = TranscriptionOptions(terminal="fixed"),
+    input_limit: float | None = None,
+) -> CollocationSolution:
+    """The collocation solution of Eq. 12 over [0, t_f] with x(0) = x(t_f) = 0 (uncached)."""
+    t_final = scenario.reference_spec.t_final
+    K = samples_per_interval(t_final, options.control_interval)  # t_f / h whole
+    pr = problem(scenario.tissue, scenario.weights, K, options)
+    ref = pr.reference_samples(scenario.reference, 0.0)
+    return pr.solve((0.0, 0.0), ref, x_final=(0.0, 0.0), input_limit=input_limit)
+
+
+@register("olopt")
+class OptimalOpenLoop(Controller):
+    """Optimal open loop of Sec. IV-C applied as a table of held forces.
+
+    Args:
+        control_interval: h, the hold time of each optimal force value, in [s] (default 10 ms).
+        degree, scheme: collocation (see :mod:`controllers.transcription`).
+        input_limit: |u| <= input_limit [N] in the optimisation, or None (paper: unconstrained).
+        tol, max_iter: IPOPT settings.
+        cache_dir: directory for ``.npz`` solution files, or None for the in-memory cache only.
+    """
+
+    has_compiled = True
+
+    def __init__(
+        self,
+        *,
+        control_interval: float = 0.01,
+        degree: int = 3,
+        scheme: str = "radau",
+        input_limit: float | None = None,
+        tol: float = 1e-10,
+        max_iter: int = 500,
+        cache_dir: str | None = None,
+    ) -> None:
+        self.transcription = TranscriptionOptions(
+            control_interval=control_interval, degree=degree, scheme=scheme,
+            terminal="fixed", tol=tol, max_iter=max_iter,
+        )
+        if input_limit is not None:
+            require_positive("input_limit", input_limit)
+        self.input_limit = input_limit
+        self.cache_dir = cache_dir
+        self._table = np.zeros((0, 1))
+        self._stats: dict = {}
+        self.solution: dict | None = None
+
+    def reset(self, scenario) -> None:
+        dt = scenario.conventions.sample_period
+        per = samples_per_interval(self.transcription.control_interval, dt)
+        key = _key(scenario, self.transcription, self.input_limit)
+        entry = _CACHE.get(key)
+        path = os.path.join(self.cache_dir, f"olopt-{key}.npz") if self.cache_dir else None
+        cached = entry is not None
+        if entry is None and path and os.path.exists(path):
+            with np.load(path) as z:
+                entry = {k: z[k] for k in z.files}
+            entry["stats"] = json.loads(str(entry.pop("stats_json")))
+            cached = True
+        if entry is None:
+            sol = solve_open_loop(scenario, options=self.transcription, input_limit=self.input_limit)
+            entry = {
+                "u": sol.u, "t_mesh": sol.t_mesh, "x_mesh": sol.x_mesh,
+                "objective": np.array(sol.objective), "stats": sol.stats,
+            }
+            if path:
+                os.makedirs(self.cache_dir, exist_ok=True)
+                np.savez(path, **{k: v for k, v in entry.items() if k != "stats"},
+                         stats_json=json.dumps(sol.stats))
+        _CACHE[key] = entry
+        self.solution = entry
+        self._stats = dict(entry["stats"], objective=float(entry["objective"]), cached=cached, key=key)
+        u = np.repeat(entry["u"], per)
+        n = scenario.n_samples
+        if u.shape[0] != n:
+            raise ConfigError("control_interval", self.transcription.control_interval,
+                              "allowed: an interval that divides t_final")
+        self._table = u[:, None].copy()
+
+    def act(self, k, t, y) -> float:
+        return laws.table_law(None, None, self._table[k], y[0], y[1])
+
+    def compiled(self, k, t, y) -> CompiledLaw:
+        return CompiledLaw(laws.TABLE, np.zeros(1), np.zeros(1), self._table, self._table.shape[0])
+
+    def info(self) -> dict:
+        return {
+            "name": self.name,
+            "transcription": asdict(self.transcription),
+            "input_limit": self.input_limit,
+            "solver": self._stats,
+        }
+
+
+def clear_cache() -> None:
+    """Forget every in-memory open-loop solution."""
+    _CACHE.clear()
+
+
+# ---------------------------------------------------------------------- Pontryagin checks
+def pontryagin_residual(sol: CollocationSolution, scenario) -> dict[str, float]:
+    """How well the collocation solution meets Eq. 23, 2 rho (u - u_r) + lambda2 / m = 0.
+
+    The control is held on each interval, so the exact discrete condition is the
+    interval mean of Eq. 23 with the quadrature weights; pointwise it holds up to
+    the variation of u_r and lambda2 within one interval. Returns both, in [N]:
+    ``interval`` = max_k |u_k - sum_j B_j (u_r - lambda2 / (2 rho m))(t_kj)|,
+    ``pointwise`` = max_kj |u_k - (u_r - lambda2 / (2 rho m))(t_kj)|, and
+    ``scale`` = max |u - u_r|.
+    """
+    m = scenario.tissue.mass
+    rho = scenario.weights.rho(scenario.tissue)
+    B = sol.weights
+    u_star = sol.u_ref_colloc - sol.costate[:, :, 1] / (2.0 * rho * m)  # Eq. 23 solved for u
+    mean = (u_star * B[None, :]).sum(axis=1)
+    return {
+        "interval": float(np.max(np.abs(sol.u - mean))),
+        "pointwise": float(np.max(np.abs(sol.u[:, None] - u_star))),
+        "scale": float(np.max(np.abs(sol.u[:, None] - sol.u_ref_colloc))),
+    }
+
+
+@dataclass(frozen=True)
+class BVPSolution:
+    """Indirect solution of Eq. 19-23 on a mesh: t (n,), x (n, 2), costate (n, 2), u (n,)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    costate: np.ndarray
+    u: np.ndarray
+    objective: float
+    status: int
+    message: str
+    sol: object
+
+    def __call__(self, t):
+        """(x (n, 2), costate (n, 2), u (n,)) at times ``t`` [s] by the BVP's C1 interpolant."""
+        t = np.asarray(t, float)
+        return _unpack(self.sol.sol(t), self._scales, self._u_of, t)
+
+
+def solve_pontryagin_bvp(
+    scenario, *, nodes: int = 4001, tol: float = 1e-6, max_nodes: int = 200000
+) -> BVPSolution:
+    """Pontryagin's two-point BVP of Sec. IV-C by ``scipy.integrate.solve_bvp``.
+
+    Unknowns (x1, x2, lambda1, lambda2) with u eliminated by Eq. 23,
+    u = u_r - lambda2 / (2 rho m); Eq. 19-22 with x(0) = x(t_f) = 0 (Eq. 18).
+    Scaled for the solver: x by (max_position, max_velocity), and the costates as
+    p = lambda / (2 rho m) (so p2 is the force correction in [N]).
+
+    Raises:
+        SolverError: solve_bvp did not converge (its status and message).
+    """
+    from scipy.integrate import solve_bvp
+
+    tis, w = scenario.tissue, scenario.weights
+    m, dmp, a, b, _ = tis.as_array()
+    q1, q2, rho = w.position, w.velocity, w.rho(tis)
+    ref = scenario.reference
+    sx, sv = tis.max_position, tis.max_velocity
+    tf = scenario.reference_spec.t_final
+
+    def rhs(t, Y):
+        x1, x2, p1, p2 = Y[0] * sx, Y[1] * sv, Y[2], Y[3]
+        x1r, x2r, _ = ref.evaluate(t)
+        u = ref.steady_input(t) - p2  # Eq. 23
+        dx1 = x2  # Eq. 19
+        dx2 = acceleration(x1, x2, u, m, dmp, a, b)  # Eq. 20
+        # Eq. 21-22 divided by 2 rho m: lambda = 2 rho m p
+        dp1 = -q1 * (x1 - x1r) / (rho * m) + tissue_stiffness(x1, a, b) / m * p2
+        dp2 = -q2 * (x2 - x2r) / (rho * m) - p1 + dmp / m * p2
+        return np.vstack([dx1 / sx, dx2 / sv, dp1, dp2])
+
+    def bc(Ya, Yb):
+        return np.array([Ya[0], Ya[1], Yb[0], Yb[1]])  # Eq. 18
+
+    t = np.linspace(0.0, tf, nodes)
+    x1r, x2r, _ = ref.evaluate(t)
+    Y0 = np.vstack([x1r / sx, x2r / sv, np.zeros_like(t), np.zeros_like(t)])
+    res = solve_bvp(rhs, bc, t, Y0, tol=tol, max_nodes=max_nodes)
+    if res.status != 0:
+        raise SolverError("solve_bvp", str(res.status), res.message)
+    scales = (sx, sv, 2.0 * rho * m)
+
+    def u_of(tt, p2):
+        return ref.steady_input(tt) - p2
+
+    x, lam, u = _unpack(res.sol(res.x), scales, u_of, res.x)
+    # J by the trapezoid rule on a 0.5 ms grid of the interpolant (0.01 % on the paper problem)
+    tt = np.linspace(0.0, tf, int(round(2000 * tf)) + 1)
+    xx, _, uu = _unpack(res.sol(tt), scales, u_of, tt)
+    x1r, x2r, _ = ref.evaluate(tt)
+    integrand = stage_cost(xx[:, 0] - x1r, xx[:, 1] - x2r, uu - ref.steady_input(tt), q1, q2, rho)
+    J = float(np.trapezoid(integrand, tt))
+    out = BVPSolution(res.x, x, lam, u, J, int(res.status), res.message, res)
+    object.__setattr__(out, "_scales", scales)
+    object.__setattr__(out, "_u_of", u_of)
+    return out
+
+
+def _unpack(Y, scales, u_of, t=None):
+    sx, sv, sl = scales
+    x = np.stack([Y[0] * sx, Y[1] * sv], axis=1)
+    lam = np.stack([Y[2] * sl, Y[3] * sl], axis=1)
+    return x, lam, u_of(t, Y[3]) if t is not None else None

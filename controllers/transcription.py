@@ -1,0 +1,407 @@
+"""Direct collocation of the tracking problem, shared by the optimal open loop and MPC (Sec. IV-C, IV-D).
+
+The problem (Eq. 12, with J of Eq. 4 and the dynamics of Eq. 3)::
+
+    min_u  int_{t0}^{t0+T} q1 (x1 - x1r)^2 + q2 (x2 - x2r)^2 + rho (u - u_r)^2 dt  [+ Phi(x(t0+T))]
+    s.t.   x' = f(x) + g(x) u,   x(t0) = x0,   [x(t0+T) = x_f]   [|u| <= u_max]
+
+Scheme
+------
+* Uniform mesh of ``K`` intervals of length ``h = control_interval`` (default 10 ms).
+* The control is **piecewise constant**, one value per interval. ``h`` is a whole
+  number of sample periods, so the plan is applied exactly by holding each value
+  over its samples (the runner's zero-order hold), with no interpolation.
+* The state is a Lagrange polynomial of degree ``d = 3`` on each interval through
+  the interval's start and ``d`` Radau (default) or Legendre points; the dynamics
+  are enforced at the collocation points; continuity joins the intervals.
+  Radau-IIA of degree 3 is order 5 in ``h`` on smooth stretches.
+* The integrand (:func:`graspsim.cost.stage_cost`) is integrated with the
+  collocation quadrature weights ``B``; the reference x_r and u_r (Eq. 5) are
+  evaluated at the collocation points (:class:`graspsim.reference.Reference`)
+  and passed as **parameters**, as is the initial state: the solver is built once
+  per structure (K, h, scheme, terminal condition, weights, tissue) and reused for
+  every solve (MPC re-plans, OLOPT sweeps).
+
+Scaling: the decision states are x1 / max_position and x2 / max_velocity, the
+force is in N, and the objective is J / rho (N^2 s), so IPOPT's tolerance
+``tol`` (default 1e-10) applies to O(1) quantities.
+
+Costates: with the collocation residual written as ``h f(x_j, u) - h x'(t_j)``, the
+Lagrangian of the NLP is a quadrature of the continuous one, ``J + int lambda^T (f - x') dt``,
+so the Pontryagin costate at collocation point j is (Radau/Gauss costate mapping)
+``lambda(t_j) = S^-1 mu_j / (c B_j)`` with ``mu_j`` IPOPT's multiplier of that residual,
+``S`` the state scaling and ``c = 1/rho`` the objective scaling (:meth:`CollocationProblem.solve`).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from graspsim.cost import stage_cost
+from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
+from graspsim.params import CostWeights, TissueParams
+from graspsim.reference import Reference
+from graspsim.tissue import casadi_dynamics
+
+SCHEMES = ("radau", "legendre")
+TERMINALS = ("fixed", "free")
+
+
+@dataclass(frozen=True)
+class TranscriptionOptions:
+    """Structure and solver settings of the collocation problem."""
+
+    control_interval: float = 0.01
+    """h: mesh interval and hold time of each control value, in [s]; a multiple of the sample period."""
+    degree: int = 3
+    """Collocation points per interval (polynomial degree of the state)."""
+    scheme: str = "radau"
+    """Collocation points: ``"radau"`` (Radau IIA, ends on the mesh point) or ``"legendre"``."""
+    terminal: str = "free"
+    """``"fixed"``: x(t0 + T) = x_f (Eq. 18); ``"free"``: floating end with terminal cost Phi (Eq. 24)."""
+    tol: float = 1e-10
+    """IPOPT ``tol`` on the scaled problem (objective J/rho ~ O(1) N^2 s, states O(1))."""
+    max_iter: int = 500
+    """IPOPT iteration limit."""
+    warm_start: bool = False
+    """Build IPOPT with ``warm_start_init_point`` (use the passed multipliers and a small mu_init)."""
+
+    def __post_init__(self) -> None:
+        require_positive("control_interval", self.control_interval)
+        if not isinstance(self.degree, int) or not 1 <= self.degree <= 9:
+            raise ConfigError("degree", self.degree, "allowed: an integer in 1..9")
+        require_choice("scheme", self.scheme, SCHEMES)
+        require_choice("terminal", self.terminal, TERMINALS)
+        require_positive("tol", self.tol)
+        if not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ConfigError("max_iter", self.max_iter, "allowed: an integer >= 1")
+
+
+def collocation_coefficients(degree: int, scheme: str):
+    """(tau (d+1,), C (d+1, d+1), D (d+1,), B (d+1,)) of the Lagrange basis on [0, 1].
+
+    tau[0] = 0 is the interval start; C[r, j] = dl_r/dtau at tau_j, D[r] = l_r(1),
+    B[j] = int_0^1 l_j (B[0] = 0). As in CasADi's ``direct_collocation.py`` example.
+    """
+    tau = np.append(0.0, ca.collocation_points(degree, scheme))
+    n = degree + 1
+    C = np.zeros((n, n))
+    D = np.zeros(n)
+    B = np.zeros(n)
+    for j in range(n):
+        p = np.poly1d([1.0])
+        for r in range(n):
+            if r != j:
+                p *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
+        D[j] = p(1.0)
+        dp = np.polyder(p)
+        for r in range(n):
+            C[j, r] = dp(tau[r])
+        B[j] = np.polyint(p)(1.0)
+    return tau, C, D, B
+
+
+@dataclass
+class CollocationSolution:
+    """One solve. Times in [s] from t0, states (x1 [m], x2 [m/s]), forces in [N]."""
+
+    t_mesh: np.ndarray
+    """Mesh times t0 + k h, (K+1,)."""
+    x_mesh: np.ndarray
+    """States at the mesh times, (K+1, 2)."""
+    t_colloc: np.ndarray
+    """Collocation times, (K, d)."""
+    x_colloc: np.ndarray
+    """States at the collocation points, (K, d, 2)."""
+    u: np.ndarray
+    """Control held on each interval, (K,)."""
+    u_ref_colloc: np.ndarray
+    """u_r at the collocation points, (K, d)."""
+    costate: np.ndarray
+    """Pontryagin costates lambda(t_kj) from the NLP multipliers, (K, d, 2)."""
+    objective: float
+    """J of Eq. 4 over the horizon by the collocation quadrature (+ Phi), unscaled."""
+    weights: np.ndarray
+    """Quadrature weights B_j of the collocation points on [0, 1], (d,); they sum to 1."""
+    stats: dict
+    """status, success, iterations, wall_time [s]."""
+    raw: dict = field(repr=False, default_factory=dict)
+    """Scaled x, lam_g, lam_x of the NLP (for warm starts)."""
+
+
+class CollocationProblem:
+    """The NLP of one structure, built once; :meth:`solve` for any x0, t0 and reference."""
+
+    def __init__(
+        self,
+        tissue: TissueParams,
+        weights: CostWeights,
+        n_intervals: int,
+        options: TranscriptionOptions = TranscriptionOptions(),
+    ) -> None:
+        if not isinstance(n_intervals, (int, np.integer)) or n_intervals < 1:
+            raise ConfigError("n_intervals", n_intervals, "allowed: an integer >= 1")
+        self.tissue, self.weights, self.options = tissue, weights, options
+        self.K = K = int(n_intervals)
+        self.h = h = float(options.control_interval)
+        d = options.degree
+        self.d = d
+        self.tau, C, D, B = collocation_coefficients(d, options.scheme)
+        self.B = B
+        q1, q2, rho = weights.position, weights.velocity, weights.rho(tissue)
+        self.rho = rho
+        self.obj_scale = c = 1.0 / rho
+        self.S = S = np.array([tissue.max_position, tissue.max_velocity])
+        f = casadi_dynamics(tissue)
+
+        # ---- one interval, symbolic in SX; mapped over the K intervals below ----
+        zk = ca.SX.sym("zk", 2)  # scaled state at the interval start
+        zc = ca.SX.sym("zc", 2, d)  # scaled states at the collocation points
+        uk = ca.SX.sym("uk")  # force held on the interval [N]
+        zn = ca.SX.sym("zn", 2)  # scaled state at the next mesh point
+        rk = ca.SX.sym("rk", 3, d)  # (x1r, x2r, u_r) at the collocation points
+        Sv = ca.DM(S)
+        pts = [zk] + [zc[:, j] for j in range(d)]
+        coll, cost = [], 0
+        for j in range(1, d + 1):
+            zp = sum(C[r, j] * pts[r] for r in range(d + 1))  # h x'(t_j) / S
+            xj = Sv * pts[j]
+            coll.append(h * f(xj, uk) / Sv - zp)
+            e1, e2, du = xj[0] - rk[0, j - 1], xj[1] - rk[1, j - 1], uk - rk[2, j - 1]
+            cost += c * h * B[j] * stage_cost(e1, e2, du, q1, q2, rho)
+        cont = sum(D[r] * pts[r] for r in range(d + 1)) - zn
+        interval = ca.Function(
+            "interval", [zk, zc, uk, zn, rk], [ca.horzcat(*coll), cont, cost]
+        )
+        mapped = interval.map(K)
+
+        # ---- decision variables ----
+        Z = ca.SX.sym("Z", 2, K + 1)  # mesh states (scaled)
+        ZC = ca.SX.sym("ZC", 2 * d, K)  # collocation states, column k = interval k
+        U = ca.SX.sym("U", 1, K)  # piecewise-constant force [N]
+        w = ca.vertcat(ca.vec(Z), ca.vec(ZC), ca.vec(U))
+        self._nz, self._nzc = 2 * (K + 1), 2 * d * K
+
+        # ---- parameters: initial state, terminal target/reference, terminal weights, reference ----
+        P_x0 = ca.SX.sym("x0", 2)
+        P_xf = ca.SX.sym("xf", 2)
+        P_phi = ca.SX.sym("phi", 2)
+        P_ref = ca.SX.sym("ref", 3 * d, K)
+        p = ca.vertcat(P_x0, P_xf, P_phi, ca.vec(P_ref))
+
+        # ---- dynamics constraints (collocation + continuity) ----
+        ZC3 = ca.horzsplit(ZC, 1)
+        zc_list = [ca.reshape(col, 2, d) for col in ZC3]
+        ref_list = [ca.reshape(col, 3, d) for col in ca.horzsplit(P_ref, 1)]
+        # mapped call: stack the interval arguments horizontally
+        coll_all, cont_all, cost_all = mapped(
+            Z[:, :K], ca.horzcat(*zc_list), U, Z[:, 1:], ca.horzcat(*ref_list)
+        )
+        g_coll = ca.reshape(coll_all, 2 * d, K)  # column k: interval k's residuals, point-major
+        g_cont = cont_all  # (2, K)
+
+        # ---- boundary conditions ----
+        g_init = Z[:, 0] - P_x0 / Sv
+        g = [g_init, ca.vec(g_coll), ca.vec(g_cont)]
+        if options.terminal == "fixed":
+            g.append(Z[:, K] - P_xf / Sv)
+
+        # ---- objective: J/rho by quadrature + Phi = phi1 (x1-x1f)^2 + phi2 (x2-x2f)^2 ----
+        eK = Sv * Z[:, K] - P_xf
+        phi = P_phi[0] * eK[0] ** 2 + P_phi[1] * eK[1] ** 2
+        obj = ca.sum2(cost_all) + c * phi
+
+        ipopt = {
+            "print_level": 0,
+            "tol": options.tol,
+            "max_iter": options.max_iter,
+            "sb": "yes",
+            "hessian_approximation": "exact",
+        }
+        if options.warm_start:
+            ipopt.update(
+                {
+                    "warm_start_init_point": "yes",
+                    "warm_start_bound_push": 1e-9,
+                    "warm_start_mult_bound_push": 1e-9,
+                    "mu_init": 1e-6,
+                }
+            )
+        nlp = {"x": w, "p": p, "f": obj, "g": ca.vertcat(*g)}
+        self.solver = ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+        self.ng = int(sum(gi.numel() for gi in g))
+        self.nw = int(w.numel())
+
+    # ------------------------------------------------------------------ helpers
+    def collocation_times(self, t0: float) -> np.ndarray:
+        """(K, d) times of the collocation points from ``t0`` [s]."""
+        k = np.arange(self.K)[:, None]
+        return t0 + (k + self.tau[None, 1:]) * self.h
+
+    def reference_samples(self, reference: Reference, t0: float) -> np.ndarray:
+        """(K, d, 3): x1r, x2r, u_r at the collocation points; held at their t_final value beyond it."""
+        tc = np.minimum(self.collocation_times(t0), reference.spec.t_final)
+        x1r, x2r, _ = reference.evaluate(tc)
+        ur = reference.steady_input(tc)
+        return np.stack([x1r, x2r, ur], axis=-1)
+
+    def initial_guess(self, ref_samples: np.ndarray) -> np.ndarray:
+        """Scaled w from the reference itself (x = x_r, u = u_r)."""
+        S = self.S
+        xr = ref_samples[..., :2] / S  # (K, d, 2)
+        Z = np.vstack([xr[:1, 0, :], xr[:, -1, :]])  # (K+1, 2), start at first colloc point value
+        ZC = xr.reshape(self.K, 2 * self.d)  # point-major (x1,x2) per point
+        U = ref_samples[:, :, 2].mean(axis=1)
+        return np.concatenate([Z.ravel(), ZC.ravel(), U])
+
+    def shift(self, raw: dict, n: int) -> dict:
+        """Primal/dual start for a horizon ``n`` intervals later: shift, pad with the last interval."""
+        K, d = self.K, self.d
+        out = {}
+        x = raw["x"]
+        Z = x[: self._nz].reshape(K + 1, 2)
+        ZC = x[self._nz : self._nz + self._nzc].reshape(K, 2 * d)
+        U = x[self._nz + self._nzc :]
+        out["x"] = np.concatenate(
+            [_shift_rows(Z, n).ravel(), _shift_rows(ZC, n).ravel(), _shift_rows(U, n)]
+        )
+        for key, nw in (("lam_x", None), ("lam_g", None)):
+            if key not in raw:
+                continue
+            v = raw[key]
+            if key == "lam_x":
+                Z = v[: self._nz].reshape(K + 1, 2)
+                ZC = v[self._nz : self._nz + self._nzc].reshape(K, 2 * d)
+                U = v[self._nz + self._nzc :]
+                out[key] = np.concatenate(
+                    [_shift_rows(Z, n).ravel(), _shift_rows(ZC, n).ravel(), _shift_rows(U, n)]
+                )
+            else:
+                gi = v[:2]
+                gc = v[2 : 2 + 2 * d * K].reshape(K, 2 * d)
+                gk = v[2 + 2 * d * K : 2 + 2 * d * K + 2 * K].reshape(K, 2)
+                rest = v[2 + 2 * d * K + 2 * K :]
+                out[key] = np.concatenate(
+                    [gi, _shift_rows(gc, n).ravel(), _shift_rows(gk, n).ravel(), rest]
+                )
+        return out
+
+    # ------------------------------------------------------------------ solve
+    def solve(
+        self,
+        x0,
+        ref_samples: np.ndarray,
+        *,
+        t0: float = 0.0,
+        x_final=(0.0, 0.0),
+        terminal_weights=(0.0, 0.0),
+        input_limit: float | None = None,
+        start: dict | None = None,
+    ) -> CollocationSolution:
+        """Solve from state ``x0`` at ``t0`` with ``ref_samples`` (K, d, 3) of :meth:`reference_samples`.
+
+        Args:
+            x_final: x_f of Eq. 18 (``terminal="fixed"``) and the target of Phi, in (m, m/s).
+            terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2 at the end.
+            input_limit: |u| <= input_limit [N], or None for an unconstrained input (Sec. IV-C).
+            start: warm start (``x`` and optionally ``lam_g``, ``lam_x``), e.g. :meth:`shift`.
+
+        Raises:
+            SolverError: IPOPT did not report success; carries its ``return_status``.
+        """
+        K, d = self.K, self.d
+        ref = np.asarray(ref_samples, dtype=float)
+        if ref.shape != (K, d, 3):
+            raise ConfigError("ref_samples", ref.shape, f"allowed: shape {(K, d, 3)}")
+        # parameter layout: column k of P_ref is (x1r, x2r, ur) per point, point-major
+        p_ref = ref.reshape(K, 3 * d)  # row k = column k
+        p = np.concatenate([np.asarray(x0, float), np.asarray(x_final, float),
+                            np.asarray(terminal_weights, float), p_ref.ravel()])
+        lbx = -np.inf * np.ones(self.nw)
+        ubx = np.inf * np.ones(self.nw)
+        if input_limit is not None:
+            require_positive("input_limit", input_limit)
+            lbx[self._nz + self._nzc :] = -input_limit
+            ubx[self._nz + self._nzc :] = input_limit
+        args = {"p": p, "lbg": 0.0, "ubg": 0.0, "lbx": lbx, "ubx": ubx}
+        if start is None:
+            args["x0"] = self.initial_guess(ref)
+        else:
+            args["x0"] = start["x"]
+            if "lam_g" in start:
+                args["lam_g0"] = start["lam_g"]
+            if "lam_x" in start:
+                args["lam_x0"] = start["lam_x"]
+        w0 = _time.perf_counter()
+        res = self.solver(**args)
+        wall = _time.perf_counter() - w0
+        st = self.solver.stats()
+        stats = {
+            "status": st["return_status"],
+            "success": bool(st["success"]),
+            "iterations": int(st["iter_count"]),
+            "wall_time": wall,
+        }
+        if not st["success"]:
+            raise SolverError("ipopt", st["return_status"], f"after {stats['iterations']} iterations")
+        x = np.asarray(res["x"]).ravel()
+        lam_g = np.asarray(res["lam_g"]).ravel()
+        lam_x = np.asarray(res["lam_x"]).ravel()
+        S = self.S
+        Z = x[: self._nz].reshape(K + 1, 2) * S
+        ZC = x[self._nz : self._nz + self._nzc].reshape(K, d, 2) * S
+        U = x[self._nz + self._nzc :].copy()
+        mu = lam_g[2 : 2 + 2 * d * K].reshape(K, d, 2)
+        costate = mu / (S * self.obj_scale * self.B[1:, None])
+        stats["objective_scaled"] = float(res["f"])
+        return CollocationSolution(
+            t_mesh=t0 + np.arange(K + 1) * self.h,
+            x_mesh=Z,
+            t_colloc=self.collocation_times(t0),
+            x_colloc=ZC,
+            u=U,
+            u_ref_colloc=ref[:, :, 2].copy(),
+            costate=costate,
+            objective=float(res["f"]) / self.obj_scale,
+            weights=self.B[1:].copy(),
+            stats=stats,
+            raw={"x": x, "lam_g": lam_g, "lam_x": lam_x},
+        )
+
+
+def _shift_rows(a: np.ndarray, n: int) -> np.ndarray:
+    """Rows n.. of ``a`` moved to the front, the last row repeated to keep the length."""
+    if n <= 0:
+        return a.copy()
+    n = min(n, a.shape[0] - 1)
+    return np.concatenate([a[n:], np.repeat(a[-1:], n, axis=0)], axis=0)
+
+
+_PROBLEMS: dict = {}
+
+
+def problem(
+    tissue: TissueParams, weights: CostWeights, n_intervals: int, options: TranscriptionOptions
+) -> CollocationProblem:
+    """A built :class:`CollocationProblem`, cached by its structure (build once, solve many times)."""
+    key = (tissue, weights, int(n_intervals), options)
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = CollocationProblem(tissue, weights, int(n_intervals), options)
+    return _PROBLEMS[key]
+
+
+def samples_per_interval(control_interval: float, sample_period: float) -> int:
+    """h / dt as a whole number, or ConfigError: the plan must be applied by holding."""
+    ratio = control_interval / sample_period
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ConfigError(
+            "control_interval",
+            control_interval,
+            f"allowed: a whole multiple of the sample period {sample_period:g} s",
+        )
+    return n
