@@ -59,7 +59,8 @@ def quadratic_cost(
     e1 = np.asarray(position_error, dtype=float)
     e2 = np.asarray(velocity_error, dtype=float)
     du = np.asarray(control_error, dtype=float)
-    pos = float(q1 * np.dot(e1, e1) * sample_period)
-    vel = float(q2 * np.dot(e2, e2) * sample_period)
-    ctl = float(rho * np.dot(du, du) * sample_period)
+    # einsum's own loop, not BLAS: no thread pool contending with parallel runs
+    pos = float(q1 * np.einsum("i,i->", e1, e1) * sample_period)
+    vel = float(q2 * np.einsum("i,i->", e2, e2) * sample_period)
+    ctl = float(rho * np.einsum("i,i->", du, du) * sample_period)
     return Cost(total=pos + vel + ctl, position=pos, velocity=vel, control=ctl)

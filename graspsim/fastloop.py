@@ -5,6 +5,7 @@ with :func:`graspsim.plants.ode.ode_sample_step`, for MuJoCo with
 :func:`graspsim.plants.native.mujoco_sample_step`. Both call the same law
 functions as the plain loop of :mod:`graspsim.runner` (:mod:`controllers.laws`),
 so the two paths compute the same numbers; ``tests/test_runner.py`` checks it.
+The loops release the GIL (``nogil``), so runs in threads run in parallel.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def _make_segment(sample_step):
     return segment
 
 
-ode_segment = njit(cache=True)(_make_segment(ode_sample_step))
+ode_segment = njit(cache=True, nogil=True)(_make_segment(ode_sample_step))
 """The compiled loop on the analytic plant."""
 
 
@@ -59,5 +60,5 @@ def mujoco_segment():
     if _mujoco_segment is None:
         from graspsim.plants.native import mujoco_sample_step
 
-        _mujoco_segment = njit(_make_segment(mujoco_sample_step))
+        _mujoco_segment = njit(nogil=True)(_make_segment(mujoco_sample_step))
     return _mujoco_segment

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 from graspsim.errors import ConfigError, require_choice, require_positive
 from graspsim.noise import NoiseSpec, validate_seed
 from graspsim.params import CostWeights, TissueParams
-from graspsim.reference import Reference, ReferenceSpec
+from graspsim.reference import Reference, ReferenceSpec, sampled_reference
 
 COST_STATES = ("measured", "true")
 COST_CONTROLS = ("applied", "commanded")
@@ -109,6 +109,10 @@ class Scenario:
                 f"allowed: a period that divides t_final = {self.reference_spec.t_final:g} s",
             )
         return k
+
+    def reference_samples(self):
+        """(x1r, x2r, x1r'') at every sample time t_k, k = 0..N, each (N+1,), cached, read-only."""
+        return sampled_reference(self.reference_spec, self.tissue, self.n_samples, self.conventions.sample_period)
 
     def with_noise(self, input_pct: float, output_pct: float, seed: int | None = None) -> "Scenario":
         return replace(

@@ -11,6 +11,7 @@ returns to 0 at t = 10 s and rests there until t_f = 20 s.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,3 +115,17 @@ class Reference:
     def steady_input(self, t) -> np.ndarray:
         """u_r(t) = alpha (exp(beta x1r(t)) - 1) in [N], Eq. 5."""
         return steady_input(self.position(t), self.tissue.alpha, self.tissue.beta)
+
+
+@functools.lru_cache(maxsize=16)
+def sampled_reference(spec: ReferenceSpec, tissue: TissueParams, n: int, sample_period: float):
+    """(x1r, x2r, x1r'') at t_k = k sample_period, k = 0..n, each (n+1,), cached and read-only.
+
+    Every run of a sweep shares one scenario's reference; computing it once per
+    process keeps it out of the per-run cost.
+    """
+    t = np.arange(n + 1) * sample_period
+    arrays = Reference(spec, tissue).evaluate(t)
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays

@@ -28,6 +28,7 @@ from graspsim.fastloop import OK
 from graspsim.noise import NoiseDraw, draw_noise
 from graspsim.plants import PlantBackend, make_plant
 from graspsim.presets import Scenario
+from graspsim.tissue import steady_input
 
 
 @dataclass(frozen=True)
@@ -90,8 +91,7 @@ def run(
     n = scenario.n_samples
     dt = scenario.conventions.sample_period
     t = np.arange(n + 1) * dt
-    ref = scenario.reference
-    x1r, x2r, _ = ref.evaluate(t)
+    x1r, x2r, _ = scenario.reference_samples()
     if noise is None:
         noise = draw_noise(scenario.noise, n, seed=scenario.seed, tissue=scenario.tissue)
     measure_velocity = scenario.conventions.measurement == "position_velocity"
@@ -129,7 +129,7 @@ def run(
         if own_plant:
             plant.close()
 
-    u_ref = ref.steady_input(t[:n])
+    u_ref = steady_input(x1r[:n], scenario.tissue.alpha, scenario.tissue.beta)
     conv = scenario.conventions
     du = (uas if conv.cost_control == "applied" else us) - u_ref
     e2 = xs[:n, 1] - x2r[:n]

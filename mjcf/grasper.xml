@@ -9,12 +9,16 @@
     graspsim adds it in the passive-force callback (mjcb_passive), evaluated at
     every RK4 stage; userdata carries (tag, alpha, beta) for that callback;
   * the motor is force-limited to +-50 N (the actuator limit of Sec. V);
-  * gravity off, RK4, 0.1 ms: the paper's conditions, not MuJoCo's defaults.
+  * gravity off, RK4, 0.1 ms: the paper's conditions, not MuJoCo's defaults;
+  * stages this model does not use (contacts, constraints, sensors) are disabled.
 -->
 <mujoco model="grasper">
   <compiler angle="radian"/>
   <option timestep="1e-4" integrator="RK4" gravity="0 0 0">
-    <flag contact="disable"/>
+    <!-- nothing here collides or is constrained: skip those stages of every RK4 evaluation -->
+    <flag contact="disable" constraint="disable" equality="disable" frictionloss="disable"
+          limit="disable" warmstart="disable" filterparent="disable" midphase="disable"
+          sensor="disable" island="disable"/>
   </option>
   <size nuserdata="3"/>
   <worldbody>

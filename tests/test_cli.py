@@ -1,0 +1,79 @@
+"""The command line: results on stdout, bad input as one line and exit code 2, nothing half-written."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from graspsim.cli import main
+
+
+def test_run_json_prints_a_cost(capsys):
+    assert main(["run", "--controller", "feedforward", "--backend", "mujoco", "--json",
+                 "--hold-start", "0.5", "--hold-end", "1", "--ramp-down-end", "1.5",
+                 "--corner-width", "0.1", "--t-final", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["controller"] == "feedforward" and out["backend"] == "mujoco"
+    assert out["J"] > 0 and set(out["cost"]) == {"total", "position", "velocity", "control"}
+    assert out["conventions"]["sample_period"] == 1e-4 and set(out["costs"]) == {"measured", "true"}
+
+
+def test_run_writes_trajectory_and_config(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "--input-noise", "1", "--output-noise", "1", "--seed", "3", "--t-final", "12", "--out", str(out)]) == 0
+    lines = (out / "trajectory.csv").read_text().splitlines()
+    assert lines[0] == "t,x1,x2,x1_ref,x2_ref,y,u_cmd,u_applied" and len(lines) == 120_001
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["scenario"]["seed"] == 3 and cfg["result"]["input_noise"] == 1.0
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_toml_config_sets_the_tissue(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[tissue]\nalpha = 30.0\n[reference]\nt_final = 12.0\n")
+    assert main(["run", "--config", str(cfg), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["J"] > 0
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "--input-noise", "-1"], "--input-noise"),
+        (["run", "--output-noise", "abc"], "--output-noise"),
+        (["run", "--controller", "nope"], "--controller"),
+        (["run", "--backend", "bullet"], "--backend"),
+        (["run", "--sample-period", "0"], "sample_period"),
+        (["run", "--sample-period", "3e-4"], "sample_period"),
+        (["run", "--mass", "-2"], "tissue.mass"),
+        (["run", "--seed", "x"], "--seed"),
+        (["run", "--backend", "mujoco", "--mjcf", "/nonexistent/g.xml"], "mjcf"),
+        (["run", "--out", "/proc/forbidden/x"], "--out"),
+        (["run", "--preset", "fancy"], "preset"),
+        (["run", "--cost-state", "both"], "cost_state"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(argv, needle, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "graspsim", *argv], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_malformed_mjcf_is_refused(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody>")
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "graspsim", "run", "--backend", "mujoco", "--mjcf", str(bad),
+                           "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "mjcf" in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_crosscheck_reports_agreement(capsys):
+    assert main(["crosscheck", "--controllers", "feedforward", "--t-final", "12", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    row = out["rows"][0]
+    assert row["ok"] and row["position"] < 1e-9
