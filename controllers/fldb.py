@@ -1,0 +1,93 @@
+"""Feedback linearization + deadbeat (FLDB), Sec. IV-B, Eq. 6-11.
+
+The exact feedback linearization of Eq. 6, u = m v + d x2 + alpha exp(beta x1) - alpha,
+turns Eq. 3 into y'' = v (Eq. 7): y = x1 has relative degree 2 (L_g h = 0,
+L_g L_f h = 1/m; ``tests/test_fldb.py`` checks it with CasADi). The deadbeat outer
+loop v = a1 x1 + a2 x2 + a3 r gives Eq. 8-9 and the closed loop
+
+    T(s) = Y/R = a3 / (s^2 - a2 s - a1)                                     (Eq. 10)
+
+with a1 = -(4.82/ts)^2, a2 = -1.82 * 4.82/ts, a3 = -a1 (Eq. 11), ts the settling
+time of a step (0.1 s in Sec. V). r(t) is the reference position x1r(t).
+
+The law is :func:`controllers.laws.fldb_law`, which inverts the model through
+:func:`graspsim.tissue.inverse_dynamics` (the physics is not written again here).
+It is evaluated at each sample t_k on the measured (y1, y2) and held over the
+period, so the sampled closed loop follows T(s) up to an O(dt) error.
+
+Layout handed to the law: params = (m, d, alpha, beta, a1, a2, a3), row = (r(t_k),).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from controllers import laws
+from controllers.base import CompiledLaw, Controller, register
+from graspsim.errors import ConfigError, require_positive
+
+
+@dataclass(frozen=True)
+class FLDBOptions:
+    """Design of the deadbeat outer loop (Eq. 11)."""
+
+    settling_time: float = 0.1
+    """ts: desired settling time of a step response in [s] (Sec. V: 0.1 s)."""
+
+    def __post_init__(self) -> None:
+        require_positive("fldb.settling_time", self.settling_time)
+
+
+def deadbeat_coefficients(settling_time: float) -> tuple[float, float, float]:
+    """(a1 [1/s^2], a2 [1/s], a3 [1/s^2]) of Eq. 11 for settling time ``ts`` [s]."""
+    require_positive("fldb.settling_time", settling_time)
+    w = 4.82 / settling_time
+    a1 = -(w**2)
+    a2 = -1.82 * w
+    return a1, a2, -a1
+
+
+@register("fldb")
+class FLDB(Controller):
+    """Eq. 8 on the measured position and velocity (needs ``measurement = "position_velocity"``)."""
+
+    has_compiled = True
+
+    def __init__(self, *, options: FLDBOptions | None = None, settling_time: float | None = None):
+        o = options or FLDBOptions()
+        self.options = FLDBOptions(settling_time if settling_time is not None else o.settling_time)
+        self._params = np.zeros(7)
+        self._state = np.zeros(1)
+        self._table = np.zeros((0, 1))
+
+    @property
+    def coefficients(self) -> tuple[float, float, float]:
+        """(a1, a2, a3) of Eq. 11."""
+        return deadbeat_coefficients(self.options.settling_time)
+
+    def reset(self, scenario) -> None:
+        conv = scenario.conventions
+        if conv.measurement != "position_velocity":
+            raise ConfigError(
+                "measurement",
+                conv.measurement,
+                'allowed: "position_velocity" for FLDB (Eq. 8 feeds back the measured velocity x2)',
+            )
+        n, dt = scenario.n_samples, conv.sample_period
+        x1r = scenario.reference.position(np.arange(n) * dt)
+        self._table = np.ascontiguousarray(x1r[:, None])
+        m, d, alpha, beta, _ = scenario.tissue.as_array()
+        self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
+        self._state = np.zeros(1)
+
+    def act(self, k, t, y) -> float:
+        return laws.fldb_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
+
+    def compiled(self, k, t, y) -> CompiledLaw:
+        return CompiledLaw(laws.FLDB, self._params, self._state, self._table, self._table.shape[0])
+
+    def info(self) -> dict:
+        a1, a2, a3 = self.coefficients
+        return {"name": self.name, **asdict(self.options), "a1": a1, "a2": a2, "a3": a3}
