@@ -1,0 +1,226 @@
+"""``graspsim bench``: speed and memory figures measured in one run, each beside its baseline.
+
+Machines are noisy: compare ratios measured in the same run, never absolute
+times across runs. Every figure is the median of ``repeats`` timings after
+one warm-up run (which pays numba's compile or cache load and any solver build).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from controllers import available, make
+from graspsim.batch import run_seeds
+from graspsim.presets import Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+
+QUICK_REFERENCE = ReferenceSpec(hold_start=0.5, hold_end=1.0, ramp_down_end=1.5, corner_width=0.1, t_final=2.0)
+"""--quick: a 2-s grasp, a tenth of the paper's steps (checks the shape of the output only)."""
+
+FEEDBACK = ("pid", "fldb")
+
+
+def _median_time(fn: Callable[[], Any], repeats: int) -> float:
+    fn()  # warm-up: compile, cache load, solver build
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def machine() -> dict[str, Any]:
+    info = {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine()}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    info["cpu"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return info
+
+
+def versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {}
+    for pkg in ("graspsim", "numpy", "scipy", "numba", "mujoco", "casadi", "dm-control", "rerun-sdk", "dask"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def controller_runs(scenario: Scenario, controllers, *, repeats: int, python_loop: bool = True) -> dict[str, dict]:
+    """Seconds per run for each controller: ODE compiled, ODE plain Python, MuJoCo native and Python callback."""
+    sc = scenario.with_noise(5.0, 5.0, seed=0)
+    out: dict[str, dict] = {"ode_run_s": {}, "python_loop_run_s": {}, "mujoco_run_s": {},
+                            "mujoco_python_callback_run_s": {}}
+    for name in controllers:
+        out["ode_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode"), repeats)
+        out["mujoco_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="mujoco"), repeats)
+        out["mujoco_python_callback_run_s"][name] = _median_time(
+            lambda: run(make(name), sc, backend="mujoco", plant_options={"tissue_callback": "python"}), 1)
+        if python_loop:
+            out["python_loop_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode", fast=False), 1)
+    return out
+
+
+def mujoco_step_floor(scenario: Scenario) -> float:
+    """Seconds for one run's worth of bare ``mj_step`` calls (no callback, no controller), native.
+
+    This is what MuJoCo's RK4 pipeline costs by itself (four full forward passes
+    per step): no tissue-force path can make the MuJoCo backend faster than this.
+    """
+    import mujoco
+
+    from graspsim.plants import callbacks
+    from graspsim.plants.mujoco import load_model
+    from graspsim.plants.native import _mj_step  # noqa: F401  (binds the library)
+    from graspsim.fastloop import mujoco_segment
+    from controllers import laws
+
+    if callbacks.installed() is not None:
+        return float("nan")
+    model = load_model(scenario)
+    data = mujoco.MjData(model)
+    n = scenario.n_samples
+    z = np.zeros(n)
+    table = np.zeros((n, 1))
+    plant = (model._address, data._address, data.ctrl, data.qpos, data.qvel, data.actuator_force, 1)
+    seg = mujoco_segment()
+
+    def go():
+        mujoco.mj_resetData(model, data)
+        x = np.zeros(2)
+        seg(laws.TABLE, z[:1], z[:1], table, 0, n, x, z, z, z, True, 1.0, plant,
+            np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
+
+    return _median_time(go, 3)
+
+
+def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str, Any]:
+    """Runs per second of PID and FLDB over ``n_seeds`` noise realisations, per worker count."""
+    sc = scenario.with_noise(5.0, 5.0)
+    rates = {}
+    for w in workers:
+        def batch():
+            for name in FEEDBACK:
+                run_seeds(name, sc, range(n_seeds), workers=w)
+        seconds = _median_time(batch, 1)
+        rates[str(w)] = len(FEEDBACK) * n_seeds / seconds
+    eff = rates[str(workers[-1])] / (workers[-1] * rates[str(workers[0])]) if len(workers) > 1 else 1.0
+    return {"batch_runs_per_s": rates, "batch_scaling_efficiency": eff, "batch_seeds": n_seeds}
+
+
+def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01) -> dict[str, Any]:
+    """MPC (t_p = 1 s) re-planning every ``applied_horizon``: per-solve times, warm and cold, and the run's wall time."""
+    if "mpc" not in available():
+        return {"mpc_solve_ms": None, "mpc_10ms_run_wall_s": None}
+    sc = scenario.with_noise(5.0, 5.0, seed=0)
+    warm = make("mpc", applied_horizon=applied_horizon)
+    t0 = time.perf_counter()
+    run(warm, sc, backend="ode")
+    wall = time.perf_counter() - t0
+    walls = np.array([s["wall_time"] for s in warm.solves if s.get("warm")]) * 1e3
+    # the same problems solved cold, for a sample of re-plan times (every 10th)
+    cold = make("mpc", applied_horizon=applied_horizon, warm_start="none")
+    run(cold, sc, backend="ode") if len(warm.solves) <= 50 else None
+    cold_walls = np.array([s["wall_time"] for s in cold.solves]) * 1e3 if cold.solves else np.array([np.nan])
+    obj_w = np.array([s["objective"] for s in warm.solves])
+    obj_c = np.array([s["objective"] for s in cold.solves]) if cold.solves else obj_w
+    n = min(obj_w.size, obj_c.size)
+    rel = float(np.max(np.abs(obj_w[:n] - obj_c[:n]) / np.maximum(np.abs(obj_c[:n]), 1e-300))) if n else float("nan")
+    return {
+        "mpc_solve_ms": {
+            "median": float(np.median(walls)) if walls.size else float("nan"),
+            "p99": float(np.percentile(walls, 99)) if walls.size else float("nan"),
+            "cold_ipopt_median": float(np.nanmedian(cold_walls)),
+            "cost_rel_diff": rel,
+            "n_solves": len(warm.solves),
+        },
+        "mpc_10ms_run_wall_s": wall,
+        "mpc_applied_horizon_s": applied_horizon,
+    }
+
+
+def _peak_rss_of_tree(proc) -> float:
+    import psutil
+
+    try:
+        p = psutil.Process(proc.pid)
+        procs = [p, *p.children(recursive=True)]
+        return sum(q.memory_info().rss for q in procs if q.is_running()) / 2**20
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return 0.0
+
+
+def command_cost(argv: list[str]) -> tuple[float, float, int]:
+    """Wall time [s] and peak resident memory of the whole process tree [MiB] of ``graspsim argv``."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "graspsim", *argv], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    peak = 0.0
+    while proc.poll() is None:
+        peak = max(peak, _peak_rss_of_tree(proc))
+        time.sleep(0.2)
+    return time.perf_counter() - t0, peak, proc.returncode
+
+
+def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]:
+    """Every figure of the benchmark, one JSON-ready dict."""
+    scenario = Scenario(reference_spec=QUICK_REFERENCE) if quick else Scenario()
+    names = [c for c in ("feedforward", "pid", "fldb", "olopt", "mpc") if c in available()]
+    repeats = 1 if quick else 5
+    out: dict[str, Any] = {"quick": quick, "t_final_s": scenario.reference_spec.t_final,
+                           "sample_period_s": scenario.conventions.sample_period}
+    out.update(controller_runs(scenario, names, repeats=repeats))
+    out["python_over_compiled"] = {
+        k: out["python_loop_run_s"][k] / out["ode_run_s"][k] for k in out["python_loop_run_s"]}
+    out["mujoco_over_ode"] = {k: out["mujoco_run_s"][k] / out["ode_run_s"][k] for k in out["ode_run_s"]}
+    out["mujoco_step_floor_run_s"] = mujoco_step_floor(scenario)
+    out["python_callback_over_native"] = {
+        k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
+    out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
+    out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
+    if skip_commands:
+        out.update({"reproduce_wall_s": None, "reproduce_peak_mib": None, "map_wall_s": None, "map_peak_mib": None})
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            if quick:
+                rep = ["reproduce", "--seeds", "1", "--t-final", "12", "--out", str(Path(tmp) / "rep")]
+                mp = ["map", "--input-noise", "0:5:2", "--output-noise", "0:5:2", "--seeds", "2",
+                      "--controllers", "feedforward", "fldb", "--t-final", "12", "--out", str(Path(tmp) / "map")]
+            else:
+                rep = ["reproduce", "--out", str(Path(tmp) / "rep")]
+                mp = ["map", "--input-noise", "0:10:11", "--output-noise", "0:10:11", "--seeds", "10",
+                      "--out", str(Path(tmp) / "map")]
+            w, m, rc = command_cost(rep)
+            out.update({"reproduce_wall_s": w, "reproduce_peak_mib": m, "reproduce_exit": rc})
+            w, m, rc = command_cost(mp)
+            out.update({"map_wall_s": w, "map_peak_mib": m, "map_exit": rc})
+    out["machine"] = machine()
+    out["versions"] = versions()
+    return out
+
+
+REQUIRED_KEYS = ("ode_run_s", "python_loop_run_s", "mujoco_run_s", "mujoco_python_callback_run_s",
+                 "batch_runs_per_s", "mpc_solve_ms", "mpc_10ms_run_wall_s", "reproduce_wall_s",
+                 "reproduce_peak_mib", "map_wall_s", "map_peak_mib", "machine", "versions")
+"""Top-level keys of the benchmark's JSON (issue 5 §1)."""
+

@@ -1,0 +1,33 @@
+"""``graspsim bench``: one JSON object of speed and memory figures, each beside its baseline."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def add_parser(sub):
+    p = sub.add_parser("bench", help="measure speed and memory; print one JSON object")
+    p.add_argument("--quick", action="store_true", help="a 2-s grasp and tiny sweeps: checks the output's shape, for CI")
+    p.add_argument("--skip-commands", action="store_true", help="skip timing `reproduce` and `map`")
+    p.add_argument("--out", type=Path, help="also write the JSON to this file")
+    return p
+
+
+def main(args) -> int:
+    from graspsim.bench import REQUIRED_KEYS, bench
+    from graspsim.commands.common import check_output_dir
+
+    if args.out is not None:
+        check_output_dir(args.out.parent if str(args.out.parent) else Path("."))
+    result = bench(quick=args.quick, skip_commands=args.skip_commands)
+    missing = [k for k in REQUIRED_KEYS if k not in result]
+    if missing:  # a benchmark that silently drops a figure is a broken benchmark
+        raise RuntimeError(f"bench is missing keys {missing}")
+    text = json.dumps(result, indent=2, default=float)
+    if args.out is not None:
+        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+        tmp.write_text(text + "\n")
+        tmp.replace(args.out)
+    print(text)
+    return 0
