@@ -1,0 +1,124 @@
+"""Statistics over seeds: mean J with a t-interval, win probabilities, a paired test.
+
+* :func:`mean_interval`: the mean of J over seeds with a two-sided Student-t
+  interval (scipy.stats.t). One seed gives no interval (reported as such). A
+  diverged run has J = inf, which makes the mean inf: a controller that
+  diverges on some seed is reported as diverging, not averaged away.
+* :func:`win_fractions`: per seed, the controller with the lowest J wins (ties
+  share the win); the fraction of seeds each wins.
+* :func:`paired_test`: the Wilcoxon signed-rank test (two-sided,
+  scipy.stats.wilcoxon, exact null distribution for n <= 50 without ties) of the
+  winner's J against the runner-up's on their common seeds. The test uses only
+  the signs and the ranks of the differences, so a diverged run (inf) enters as
+  the largest difference. With n paired seeds the smallest two-sided p is
+  2 / 2^n: at alpha = 0.05 it takes at least 6 seeds to declare any winner
+  significant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+ALPHA = 0.05
+"""Significance level of the paired test."""
+CONFIDENCE = 0.95
+"""Level of the interval on the mean."""
+PAIRED_TEST = "Wilcoxon signed-rank, two-sided, winner vs runner-up on common seeds (scipy.stats.wilcoxon)"
+
+
+@dataclass(frozen=True)
+class Interval:
+    """Mean of a sample with its two-sided t-interval; ``low``/``high`` NaN when n < 2."""
+
+    mean: float
+    low: float
+    high: float
+    n: int
+    n_inf: int
+    """How many values were inf (diverged runs)."""
+
+    @property
+    def half_width(self) -> float:
+        return (self.high - self.low) / 2.0
+
+    def as_dict(self) -> dict:
+        return {"mean": self.mean, "low": self.low, "high": self.high, "n": self.n, "n_diverged": self.n_inf}
+
+
+def mean_interval(values: Sequence[float], confidence: float = CONFIDENCE) -> Interval:
+    """Mean and t-interval of ``values`` (the seeds' J)."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    n = int(x.size)
+    n_inf = int(np.isinf(x).sum())
+    if n == 0:
+        return Interval(math.nan, math.nan, math.nan, 0, 0)
+    if n_inf:
+        return Interval(math.inf, math.inf, math.inf, n, n_inf)
+    mean = float(x.mean())
+    if n < 2:
+        return Interval(mean, math.nan, math.nan, n, 0)
+    sem = float(x.std(ddof=1)) / math.sqrt(n)
+    half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * sem
+    return Interval(mean, mean - half, mean + half, n, 0)
+
+
+def win_fractions(costs: Mapping[str, Sequence[float]]) -> dict[str, float]:
+    """Fraction of seeds each controller has the lowest J; ``costs[name][i]`` is seed i's J.
+
+    Ties (including all-inf) share the seed's win equally.
+    """
+    names = list(costs)
+    m = np.array([np.asarray(costs[n], dtype=float) for n in names])  # (controllers, seeds)
+    n_seeds = m.shape[1]
+    wins = np.zeros(len(names))
+    for j in range(n_seeds):
+        col = m[:, j]
+        best = np.flatnonzero(col == col.min())
+        wins[best] += 1.0 / len(best)
+    return {n: float(w / n_seeds) if n_seeds else math.nan for n, w in zip(names, wins)}
+
+
+@dataclass(frozen=True)
+class PairedTest:
+    """Winner vs runner-up on their common seeds."""
+
+    winner: str
+    runner_up: str
+    n: int
+    """Seeds with a nonzero difference that entered the test."""
+    p_value: float
+    significant: bool
+
+    def as_dict(self) -> dict:
+        return {"winner": self.winner, "runner_up": self.runner_up, "n": self.n,
+                "p_value": self.p_value, "significant": self.significant}
+
+
+def paired_test(winner: Sequence[float], runner_up: Sequence[float], *, names=("winner", "runner_up"),
+                alpha: float = ALPHA) -> PairedTest:
+    """Wilcoxon signed-rank test of ``runner_up - winner`` over seeds (pairs where both are inf dropped)."""
+    from scipy import stats
+
+    a = np.asarray(winner, dtype=float)
+    b = np.asarray(runner_up, dtype=float)
+    keep = ~(np.isinf(a) & np.isinf(b))
+    a, b = a[keep], b[keep]
+    # Only ranks and signs matter: map inf to a value above every finite difference.
+    big = np.nanmax(np.abs(np.where(np.isfinite(np.r_[a, b]), np.r_[a, b], 0.0))) * 4.0 + 1.0
+    d = np.where(np.isfinite(b), b, big) - np.where(np.isfinite(a), a, big)
+    d = d[d != 0.0]
+    if d.size == 0:
+        return PairedTest(names[0], names[1], 0, 1.0, False)
+    p = float(stats.wilcoxon(d, alternative="two-sided").pvalue)
+    return PairedTest(names[0], names[1], int(d.size), p, bool(p < alpha))
+
+
+def ranking(means: Mapping[str, float]) -> list[str]:
+    """Names sorted by mean J, best (lowest) first; ties by name."""
+    return sorted(means, key=lambda n: (means[n], n))

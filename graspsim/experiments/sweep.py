@@ -1,0 +1,478 @@
+"""The sweep engine: a task graph of closed-loop runs, executed locally or on Dask.
+
+A :class:`SweepPlan` is controllers x noise cells x seeds on one scenario and
+backend. It becomes a list of :class:`Task`\\ s, each one controller, one cell
+and a chunk of seeds sized to a few seconds of work. :func:`run_task` runs
+:func:`graspsim.runner.run` for each seed and returns only the cost records
+(:data:`graspsim.experiments.store.FIELD_NAMES`), never a trajectory, so a
+sweep's memory does not grow with its size.
+
+The numbers of a run depend only on its configuration: the noise comes from
+the run's own seed (:func:`graspsim.noise.draw_noise`), and the controller is
+constructed afresh for every run. So a sweep gives the same table on one
+process, on a pool, or on a Dask cluster, in any order of completion
+(``tests/test_sweep.py`` checks all three, exactly).
+
+Executors (same task function, same results):
+
+* :class:`LocalExecutor`: in this process (1 worker) or a ``spawn`` process pool;
+* :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address. The
+  workers must be able to import ``graspsim`` and ``controllers``.
+
+:func:`execute` sends the tasks not yet in the store, and commits each task's
+rows as it finishes; killed at any moment and run again, it redoes only the
+unfinished tasks.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+from graspsim.errors import ConfigError, SimulationDiverged, SolverError
+from graspsim.experiments.store import COST_PARTS, CONVENTIONS, ResultStore, cost_field, run_key
+from graspsim.presets import Scenario
+
+STATUS_OK = "ok"
+STATUS_DIVERGED = "diverged"
+STATUS_SOLVER = "solver_error"
+
+TARGET_TASK_S = 3.0
+"""Aimed-at seconds of work per task: long beside the scheduling overhead (ms),
+short enough for load balance and for little lost work on a kill."""
+
+_RUN_SECONDS = {"ode": 0.08, "mujoco": 0.5}
+"""Rough seconds per 20-s run at the paper's period, by backend (for task sizing only)."""
+_CONTROLLER_FACTOR = {"mpc": 5.0, "olopt": 1.0}
+"""Rough cost of a run of a controller relative to a PID run (for task sizing only;
+MPC's is for t_p = t_a = 1 s and scales with t_p / t_a)."""
+
+
+def _controller_factor(spec: "ControllerSpec") -> float:
+    f = _CONTROLLER_FACTOR.get(spec.name, 1.0)
+    if spec.name == "mpc":
+        opts = dict(spec.options)
+        f *= float(opts.get("prediction_horizon", 1.0)) / float(opts.get("applied_horizon", 1.0))
+    return f
+
+
+def code_version() -> str:
+    """The version string that enters every run key."""
+    from graspsim import __version__
+
+    return f"graspsim {__version__}"
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller by registry name, with constructor options and a label for tables."""
+
+    name: str
+    """Registry name (:func:`controllers.make`)."""
+    options: tuple[tuple[str, Any], ...] = ()
+    """Constructor keyword options, as sorted (name, value) pairs of JSON values."""
+    label: str = ""
+    """Name in tables and figures; default the registry name."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "options", tuple(sorted((str(k), v) for k, v in self.options)))
+        if not self.label:
+            object.__setattr__(self, "label", self.name)
+
+    @classmethod
+    def of(cls, name: str, *, label: str = "", **options: Any) -> "ControllerSpec":
+        return cls(name, tuple(options.items()), label)
+
+    def make(self):
+        from controllers import make
+
+        return make(self.name, **dict(self.options))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "options": dict(self.options), "label": self.label}
+
+    def identity(self) -> dict[str, Any]:
+        """What determines the numbers (the label does not)."""
+        return {"name": self.name, "options": dict(self.options)}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One controller, one noise cell, a chunk of seeds."""
+
+    controller: ControllerSpec
+    scenario: Scenario
+    """The base scenario; each run takes its noise levels and seed from the task."""
+    backend: str
+    plant_options: tuple[tuple[str, Any], ...]
+    input_noise: float
+    """Input noise std in [%] of the peak force."""
+    output_noise: float
+    """Output noise std in [%] of the maximum position/velocity."""
+    seeds: tuple[int, ...]
+    keys: tuple[str, ...]
+    """The run key of each seed (:func:`graspsim.experiments.store.run_key`)."""
+
+
+def check_controllers(specs: Sequence[ControllerSpec], field: str = "--controllers") -> None:
+    """Refuse a controller the registry does not have."""
+    from controllers import available
+
+    have = available()
+    for s in specs:
+        if s.name not in have:
+            raise ConfigError(field, s.name, "allowed: one of " + ", ".join(have))
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """Controllers x cells x seeds of one scenario on one backend."""
+
+    controllers: tuple[ControllerSpec, ...]
+    scenario: Scenario
+    cells: tuple[tuple[float, float], ...]
+    """(input %, output %) noise levels."""
+    seeds: tuple[int, ...]
+    backend: str = "ode"
+    plant_options: tuple[tuple[str, Any], ...] = ()
+    seeds_per_task: int | None = None
+    """Seeds per task; None sizes tasks to about :data:`TARGET_TASK_S` seconds."""
+    _keys: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        labels = [c.label for c in self.controllers]
+        if len(set(labels)) != len(labels):
+            raise ConfigError("controllers", labels, "allowed: distinct controller labels")
+        if not self.controllers or not self.cells or not self.seeds:
+            raise ConfigError("sweep", "empty", "allowed: at least one controller, cell and seed")
+        object.__setattr__(self, "cells", tuple((float(a), float(b)) for a, b in self.cells))
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+        object.__setattr__(self, "plant_options", tuple(sorted(self.plant_options)))
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.controllers) * len(self.cells) * len(self.seeds)
+
+    def config(self) -> dict[str, Any]:
+        """Everything that defines the sweep, JSON-like (for the folder check and results.json)."""
+        base = Scenario(
+            tissue=self.scenario.tissue,
+            weights=self.scenario.weights,
+            reference_spec=self.scenario.reference_spec,
+            conventions=self.scenario.conventions,
+        )
+        return {
+            "scenario": base.as_dict(),
+            "controllers": [c.as_dict() for c in self.controllers],
+            "cells": [list(c) for c in self.cells],
+            "seeds": list(self.seeds),
+            "backend": self.backend,
+            "plant_options": dict(self.plant_options),
+            "version": code_version(),
+        }
+
+    def key(self, spec: ControllerSpec, cell: tuple[float, float], seed: int) -> str:
+        k = (spec, cell, seed)
+        if k not in self._keys:
+            sc = self.scenario.with_noise(cell[0], cell[1], seed)
+            self._keys[k] = run_key(
+                scenario=sc.as_dict(),
+                controller=spec.identity(),
+                backend=self.backend,
+                plant_options=dict(self.plant_options),
+                version=code_version(),
+            )
+        return self._keys[k]
+
+    def runs(self) -> Iterator[tuple[ControllerSpec, tuple[float, float], int, str]]:
+        """Every (controller, cell, seed, key), in the table's order."""
+        for spec in self.controllers:
+            for cell in self.cells:
+                for seed in self.seeds:
+                    yield spec, cell, seed, self.key(spec, cell, seed)
+
+    def keys(self) -> list[str]:
+        return [k for *_, k in self.runs()]
+
+    def chunk_size(self, spec: ControllerSpec) -> int:
+        if self.seeds_per_task is not None:
+            return max(1, int(self.seeds_per_task))
+        per_run = _RUN_SECONDS.get(self.backend, 1.0) * _controller_factor(spec)
+        per_run *= 1e-4 / self.scenario.conventions.sample_period * self.scenario.reference_spec.t_final / 20.0
+        return max(1, int(TARGET_TASK_S / max(per_run, 1e-6)))
+
+    def tasks(self, done: set[str] | frozenset = frozenset()) -> list[Task]:
+        """Tasks for the runs not in ``done``; the costliest controllers first (load balance)."""
+        out: list[Task] = []
+        for spec in sorted(self.controllers, key=_controller_factor, reverse=True):
+            size = self.chunk_size(spec)
+            for cell in self.cells:
+                todo = [(s, self.key(spec, cell, s)) for s in self.seeds if self.key(spec, cell, s) not in done]
+                for i in range(0, len(todo), size):
+                    part = todo[i : i + size]
+                    out.append(
+                        Task(
+                            controller=spec,
+                            scenario=self.scenario,
+                            backend=self.backend,
+                            plant_options=self.plant_options,
+                            input_noise=cell[0],
+                            output_noise=cell[1],
+                            seeds=tuple(s for s, _ in part),
+                            keys=tuple(k for _, k in part),
+                        )
+                    )
+        return out
+
+
+# -- one task --------------------------------------------------------------------------
+
+
+def _solve_times(info: Mapping[str, Any]) -> list[float]:
+    """Per-solve wall times in [s] from a controller's info()["solves"], if it reports them."""
+    solves = info.get("solves") if isinstance(info, Mapping) else None
+    if isinstance(solves, Mapping):
+        for name in ("wall_times", "wall_time", "times", "time_s", "wall_s"):
+            if isinstance(solves.get(name), (list, tuple)):
+                solves = solves[name]
+                break
+        else:
+            return []
+    if not isinstance(solves, (list, tuple)):
+        return []
+    out = []
+    for s in solves:
+        if isinstance(s, (int, float)):
+            out.append(float(s))
+        elif isinstance(s, Mapping):
+            for name in ("wall_time", "wall_s", "time", "time_s", "t_wall"):
+                if isinstance(s.get(name), (int, float)):
+                    out.append(float(s[name]))
+                    break
+    return out
+
+
+def _failed_record(base: dict, status: str, message: str, wall: float) -> dict:
+    rec = dict(base, status=status, message=message, wall_time_s=wall)
+    for conv in CONVENTIONS:
+        for part in COST_PARTS:
+            rec[cost_field(conv, part)] = math.inf
+    return rec
+
+
+def run_one(spec: ControllerSpec, scenario: Scenario, backend: str, plant_options: Mapping, key: str) -> dict:
+    """One run's record: J under both conventions with parts, wall and solve times, status.
+
+    A run that diverges (:class:`SimulationDiverged`) or whose solver fails
+    (:class:`SolverError`) is recorded with J = inf and its status, never NaN.
+    """
+    from graspsim.runner import run
+
+    base = {
+        "key": key,
+        "controller": spec.label,
+        "input_noise": scenario.noise.input_pct,
+        "output_noise": scenario.noise.output_pct,
+        "seed": scenario.seed,
+        "n_solves": None,
+        "solve_median_s": None,
+        "solve_max_s": None,
+        "message": "",
+    }
+    t0 = time.perf_counter()
+    try:
+        rollout = run(spec.make(), scenario, backend=backend, plant_options=dict(plant_options))
+    except SimulationDiverged as exc:
+        return _failed_record(base, STATUS_DIVERGED, str(exc), time.perf_counter() - t0)
+    except SolverError as exc:
+        return _failed_record(base, STATUS_SOLVER, str(exc), time.perf_counter() - t0)
+    rec = dict(base, status=STATUS_OK, wall_time_s=rollout.wall_time)
+    for conv in CONVENTIONS:
+        c = rollout.costs[conv]
+        for part in COST_PARTS:
+            rec[cost_field(conv, part)] = float(getattr(c, part))
+    times = _solve_times(rollout.controller_info)
+    if times:
+        rec["n_solves"] = len(times)
+        rec["solve_median_s"] = statistics.median(times)
+        rec["solve_max_s"] = max(times)
+    return rec
+
+
+def run_task(task: Task) -> list[dict]:
+    """Run every seed of ``task``; returns one record per seed (no trajectories)."""
+    out = []
+    for seed, key in zip(task.seeds, task.keys):
+        sc = task.scenario.with_noise(task.input_noise, task.output_noise, seed)
+        out.append(run_one(task.controller, sc, task.backend, dict(task.plant_options), key))
+    return out
+
+
+# -- executors -------------------------------------------------------------------------
+
+
+class LocalExecutor:
+    """Tasks in this process (``workers = 1``) or in a pool of ``spawn``\\ ed processes."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = int(workers or os.cpu_count() or 1)
+        if self.workers < 1:
+            raise ConfigError("--workers", workers, "allowed: an integer >= 1")
+
+    def describe(self) -> dict[str, Any]:
+        return {"executor": "local", "workers": self.workers}
+
+    def imap_unordered(self, fn: Callable[[Task], list[dict]], tasks: Sequence[Task]) -> Iterator[list[dict]]:
+        if self.workers == 1 or len(tasks) <= 1:
+            for t in tasks:
+                yield fn(t)
+            return
+        import multiprocessing
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        ctx = multiprocessing.get_context("spawn")
+        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx)
+        try:
+            # Keep a bounded number of tasks in flight: memory stays flat however large the sweep.
+            pending = iter(tasks)
+            running = set()
+            for t in pending:
+                running.add(pool.submit(fn, t))
+                if len(running) >= 4 * self.workers:
+                    break
+            while running:
+                finished, running = wait(running, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    for t in pending:
+                        running.add(pool.submit(fn, t))
+                        break
+                    yield f.result()
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        pass
+
+
+class DaskExecutor:
+    """Tasks on a ``dask.distributed`` scheduler at ``address`` (``tcp://HOST:PORT``)."""
+
+    def __init__(self, address: str, *, timeout: float = 10.0) -> None:
+        try:
+            from distributed import Client
+        except ImportError as exc:  # pragma: no cover
+            raise ConfigError("--scheduler", address, f"allowed: with dask.distributed installed ({exc})") from None
+        self.address = address
+        try:
+            self.client = Client(address, timeout=timeout, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError(
+                "--scheduler", address, f"allowed: the address of a running dask scheduler, tcp://HOST:PORT ({exc})"
+            ) from None
+
+    def describe(self) -> dict[str, Any]:
+        return {"executor": "dask", "scheduler": self.address, "workers": len(self.client.scheduler_info()["workers"])}
+
+    def imap_unordered(self, fn, tasks: Sequence[Task]) -> Iterator[list[dict]]:
+        from distributed import as_completed
+
+        if not tasks:
+            return
+        futures = self.client.map(fn, list(tasks), pure=False)
+        try:
+            for fut in as_completed(futures, loop=self.client.loop):
+                result = fut.result()
+                fut.release()
+                yield result
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def make_executor(*, workers: int | None = None, scheduler: str | None = None):
+    """A :class:`DaskExecutor` if ``scheduler`` is given, else a :class:`LocalExecutor`."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    return LocalExecutor(workers)
+
+
+# -- running a plan --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepReport:
+    """What :func:`execute` did."""
+
+    n_runs: int
+    n_done_before: int
+    n_ran: int
+    wall_time_s: float
+    executor: dict[str, Any]
+
+
+def execute(
+    plan: SweepPlan,
+    store: ResultStore,
+    executor=None,
+    *,
+    progress: bool = True,
+    description: str = "runs",
+) -> SweepReport:
+    """Run the plan's runs that are not in ``store``; commit each task's rows as it finishes."""
+    t0 = time.perf_counter()
+    executor = executor or LocalExecutor(1)
+    done = store.done_keys()
+    tasks = plan.tasks(done)
+    n_todo = sum(len(t.seeds) for t in tasks)
+    n_before = plan.n_runs - n_todo
+    bar = None
+    if progress and n_todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=plan.n_runs, initial=n_before, desc=description, unit="run", file=sys.stderr,
+                   mininterval=0.5, dynamic_ncols=True)
+    try:
+        for records in executor.imap_unordered(run_task, tasks):
+            store.add(records)
+            if bar is not None:
+                bar.update(len(records))
+    finally:
+        if bar is not None:
+            bar.close()
+    return SweepReport(plan.n_runs, n_before, n_todo, time.perf_counter() - t0, executor.describe())
+
+
+TIMING_FIELDS = ("wall_time_s", "solve_median_s", "solve_max_s")
+"""Fields of a record that measure the machine, not the run; everything else is deterministic."""
+
+
+def deterministic(record: dict) -> dict:
+    """A record without its timing fields: equal for equal configurations, wherever they ran."""
+    return {k: v for k, v in record.items() if k not in TIMING_FIELDS}
+
+
+def table(plan: SweepPlan, store: ResultStore) -> list[dict]:
+    """Every row of the plan, in the plan's order (controller, cell, seed)."""
+    return store.rows(plan.keys())
+
+
+def parse_controllers(text: str | Sequence[str] | None, default: Iterable[str]) -> tuple[ControllerSpec, ...]:
+    """``"pid,fldb"`` (or a list of names) as specs; None gives ``default``."""
+    if text is None:
+        names = list(default)
+    elif isinstance(text, str):
+        names = [n.strip() for n in text.split(",") if n.strip()]
+    else:
+        names = [n.strip() for part in text for n in part.split(",") if n.strip()]
+    if not names:
+        raise ConfigError("--controllers", text, "allowed: a comma-separated list of controller names")
+    specs = tuple(ControllerSpec(n) for n in dict.fromkeys(names))
+    check_controllers(specs)
+    return specs

@@ -1,0 +1,120 @@
+"""The sweep engine: the same numbers in any order, chunking, executor and on a real Dask cluster."""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import replace
+
+import pytest
+
+from graspsim.experiments.store import ResultStore
+from graspsim.experiments.sweep import (
+    STATUS_DIVERGED,
+    ControllerSpec,
+    LocalExecutor,
+    SweepPlan,
+    deterministic,
+    execute,
+    run_task,
+    table,
+)
+from graspsim.presets import Conventions, Scenario
+from graspsim.reference import ReferenceSpec
+
+# A 2-s grasp at 1 ms: 2,000 samples a run, so the mechanics are tested in milliseconds.
+SHORT = Scenario(
+    reference_spec=ReferenceSpec(hold_start=0.5, hold_end=1.0, ramp_down_end=1.5, corner_width=0.1, t_final=2.0),
+    conventions=Conventions(sample_period=1e-3),
+)
+
+
+def _plan(**kw) -> SweepPlan:
+    from controllers import available
+
+    names = [n for n in ("feedforward", "fldb", "pid") if n in available()]
+    base = dict(controllers=tuple(ControllerSpec(n) for n in names), scenario=SHORT,
+                cells=((0.0, 0.0), (5.0, 0.0), (5.0, 5.0)), seeds=(0, 1, 2), seeds_per_task=2)
+    base.update(kw)
+    return SweepPlan(**base)
+
+
+def _run(plan, tmp_path, name, executor=None):
+    with ResultStore(tmp_path / f"{name}.sqlite", plan.config()) as st:
+        execute(plan, st, executor, progress=False)
+        return [deterministic(r) for r in table(plan, st)]
+
+
+def test_order_and_chunking_do_not_change_numbers(tmp_path):
+    """Shuffled tasks, other chunk sizes: the records must be equal, exactly (noise from each run's seed)."""
+    plan = _plan()
+    ref = _run(plan, tmp_path, "ref")
+    assert len(ref) == plan.n_runs and all(r["status"] == "ok" for r in ref)
+    tasks = plan.tasks()
+    random.Random(1).shuffle(tasks)
+    shuffled = {r["key"]: deterministic(r) for t in tasks for r in run_task(t)}
+    assert [shuffled[r["key"]] for r in ref] == ref
+    rechunked = _run(replace(plan, seeds_per_task=1), tmp_path, "one")
+    assert rechunked == ref
+    # different seeds give different noise, so the test above can fail
+    j = {(r["controller"], r["input_noise"], r["seed"]): r["J_measured"] for r in ref}
+    assert j[("fldb", 5.0, 0)] != j[("fldb", 5.0, 1)] if "fldb" in plan_names(plan) else True
+
+
+def plan_names(plan):
+    return [c.label for c in plan.controllers]
+
+
+def test_process_pool_equals_in_process(tmp_path):
+    plan = _plan(cells=((0.0, 0.0), (5.0, 5.0)))
+    assert _run(plan, tmp_path, "pool", LocalExecutor(2)) == _run(plan, tmp_path, "inproc", LocalExecutor(1))
+
+
+def test_resume_skips_done_rows(tmp_path):
+    plan = _plan()
+    with ResultStore(tmp_path / "s.sqlite", plan.config()) as st:
+        first = plan.tasks()[:3]
+        for t in first:
+            st.add(run_task(t))
+        left = plan.tasks(st.done_keys())
+        assert sum(len(t.seeds) for t in left) == plan.n_runs - sum(len(t.seeds) for t in first)
+        rep = execute(plan, st, progress=False)
+        assert rep.n_done_before == sum(len(t.seeds) for t in first)
+        assert plan.tasks(st.done_keys()) == []
+
+
+def test_divergence_is_recorded_as_inf(tmp_path):
+    """A runaway limit below the hold level (46 mm) makes every run 'diverge': J = inf, never NaN."""
+    sc = replace(SHORT, conventions=replace(SHORT.conventions, runaway_position=0.01))
+    plan = _plan(scenario=sc, controllers=(ControllerSpec("feedforward"),), cells=((0.0, 0.0),), seeds=(0,))
+    (rec,) = run_task(plan.tasks()[0])
+    assert rec["status"] == STATUS_DIVERGED
+    assert rec["J_measured"] == math.inf and rec["J_true_control"] == math.inf
+    assert "diverged" in rec["message"]
+
+
+def test_dask_local_cluster_equals_local_run(tmp_path):
+    """A real dask.distributed LocalCluster on loopback (2 worker processes) gives the local table exactly."""
+    distributed = pytest.importorskip("distributed")
+    from graspsim.experiments.sweep import DaskExecutor
+
+    plan = _plan(cells=((0.0, 5.0), (5.0, 5.0)))
+    local = _run(plan, tmp_path, "local")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        ex = DaskExecutor(cluster.scheduler_address)
+        try:
+            assert ex.describe()["workers"] == 2
+            remote = _run(plan, tmp_path, "dask", ex)
+        finally:
+            ex.close()
+    assert remote == local
+
+
+def test_bad_scheduler_address_is_a_config_error():
+    from graspsim.errors import ConfigError
+    from graspsim.experiments.sweep import DaskExecutor
+
+    with pytest.raises(ConfigError) as exc:
+        DaskExecutor("tcp://127.0.0.1:1", timeout=1.0)
+    assert exc.value.field == "--scheduler"
