@@ -75,9 +75,8 @@ class FLDB(Controller):
                 conv.measurement,
                 'allowed: "position_velocity" for FLDB (Eq. 8 feeds back the measured velocity x2)',
             )
-        n, dt = scenario.n_samples, conv.sample_period
-        x1r = scenario.reference.position(np.arange(n) * dt)
-        self._table = np.ascontiguousarray(x1r[:, None])
+        n = scenario.n_samples
+        self._table = np.ascontiguousarray(scenario.reference_samples()[0][:n, None])
         m, d, alpha, beta, _ = scenario.tissue.as_array()
         self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
         self._state = np.zeros(1)

@@ -140,9 +140,8 @@ class PID(Controller):
             )
         dt = conv.sample_period
         n = scenario.n_samples
-        t = np.arange(n) * dt
-        x1r, x2r, _ = scenario.reference.evaluate(t)
-        self._table = np.ascontiguousarray(np.stack([x1r, x2r], axis=1))
+        x1r, x2r, _ = scenario.reference_samples()
+        self._table = np.ascontiguousarray(np.stack([x1r[:n], x2r[:n]], axis=1))
         tau = opt.derivative_filter
         fa = math.exp(-dt / tau) if tau > 0.0 else 0.0
         self._params = np.array(
