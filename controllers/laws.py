@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
+from controllers.estimators import ekf_correct, ekf_predict
 from graspsim.tissue import inverse_dynamics
 
 TABLE = 0
@@ -18,6 +19,8 @@ PID = 1
 """PID on the position error (:mod:`controllers.pid`)."""
 FLDB = 2
 """Feedback linearization + deadbeat, Eq. 8 (:mod:`controllers.fldb`)."""
+TABLE_EKF = 3
+"""u_k = table[k, 0] while an EKF (:mod:`controllers.estimators`) tracks the state: MPC with estimator="ekf"."""
 
 
 @register_jitable
@@ -68,6 +71,18 @@ def fldb_law(params, state, row, y1, y2):
 
 
 @register_jitable
+def table_ekf_law(params, state, row, y1, y2):
+    """The planned force, with the EKF corrected by y1 and predicted under that force.
+
+    params, state: the filter's arrays of :mod:`controllers.estimators`.
+    """
+    ekf_correct(params, state, y1)
+    u = row[0]
+    ekf_predict(params, state, u)
+    return u
+
+
+@register_jitable
 def evaluate(kind, params, state, row, y1, y2):
     """Dispatch on ``kind`` (one of TABLE, PID, FLDB)."""
     if kind == TABLE:
@@ -76,4 +91,6 @@ def evaluate(kind, params, state, row, y1, y2):
         return pid_law(params, state, row, y1, y2)
     if kind == FLDB:
         return fldb_law(params, state, row, y1, y2)
+    if kind == TABLE_EKF:
+        return table_ekf_law(params, state, row, y1, y2)
     return np.nan

@@ -1,0 +1,194 @@
+"""An extended Kalman filter of the jaw state from the measured position alone (Eq. 2-3).
+
+Model, discretised at the sample period dt (the control is held over it):
+
+* mean: one classical RK4 step of Eq. 3 (:func:`graspsim.plants.ode.rk4_step`, the
+  plant's own integrator) under the commanded force, limited to +-peak force;
+* covariance: P <- F P F^T + Q with F = I + A dt + (A dt)^2 / 2 the transition of the
+  linearisation A(x1) = [[0, 1], [-k(x1)/m, -d/m]], k = alpha beta exp(beta x1)
+  (:func:`graspsim.tissue.tissue_stiffness`), and Q = sigma_w^2 G G^T for a force
+  disturbance of std sigma_w held over the period, G = (dt^2 / (2m), dt/m);
+* measurement: y = x1 + v, v ~ N(0, sigma_p^2).
+
+Each sample the filter first corrects with y_k (giving x_hat_{k|k}), then predicts
+with u_k (x_hat_{k+1|k}). The filter state is the flat float64 array
+``(x1, x2, P11, P12, P22)`` and its parameters
+``(m, d, alpha, beta, dt, sigma_w^2, sigma_p^2, peak_force)``, so the same
+``register_jitable`` functions run in Python and inside the compiled loop
+(:data:`controllers.laws.TABLE_EKF`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba.extending import register_jitable
+
+from graspsim.errors import require_nonnegative, require_positive
+from graspsim.plants.ode import rk4_step
+from graspsim.tissue import tissue_stiffness
+
+N_STATE = 5
+"""Length of the filter state: x1, x2, P11, P12, P22."""
+
+
+@register_jitable
+def ekf_correct(params, state, y1):
+    """Measurement update with the position ``y1`` [m], in place; returns nothing."""
+    r = params[6]
+    x1, x2, p11, p12, p22 = state[0], state[1], state[2], state[3], state[4]
+    s = p11 + r
+    k1 = p11 / s
+    k2 = p12 / s
+    e = y1 - x1
+    state[0] = x1 + k1 * e
+    state[1] = x2 + k2 * e
+    state[2] = p11 - k1 * p11
+    state[3] = p12 - k1 * p12
+    state[4] = p22 - k2 * p12
+
+
+@register_jitable
+def ekf_predict(params, state, u):
+    """Time update over one sample under the held force ``u`` [N], in place."""
+    m, d, alpha, beta, dt, qw, umax = params[0], params[1], params[2], params[3], params[4], params[5], params[7]
+    ua = min(max(u, -umax), umax)
+    x1, x2 = state[0], state[1]
+    p11, p12, p22 = state[2], state[3], state[4]
+    # F = I + A dt + (A dt)^2/2 with A = [[0, 1], [a21, a22]]
+    a21 = -tissue_stiffness(x1, alpha, beta) / m
+    a22 = -d / m
+    h2 = 0.5 * dt * dt
+    f11 = 1.0 + h2 * a21
+    f12 = dt + h2 * a22
+    f21 = dt * a21 + h2 * a22 * a21
+    f22 = 1.0 + dt * a22 + h2 * (a21 + a22 * a22)
+    # FP
+    b11 = f11 * p11 + f12 * p12
+    b12 = f11 * p12 + f12 * p22
+    b21 = f21 * p11 + f22 * p12
+    b22 = f21 * p12 + f22 * p22
+    g1 = h2 / m
+    g2 = dt / m
+    state[2] = b11 * f11 + b12 * f12 + qw * g1 * g1
+    state[3] = b11 * f21 + b12 * f22 + qw * g1 * g2
+    state[4] = b21 * f21 + b22 * f22 + qw * g2 * g2
+    x1n, x2n = rk4_step(x1, x2, ua, dt, m, d, alpha, beta)
+    state[0] = x1n
+    state[1] = x2n
+
+
+@dataclass(frozen=True)
+class EKFSettings:
+    """Noise levels the filter assumes (standard deviations, SI units)."""
+
+    input_std: float | None = None
+    """sigma_w: force disturbance in [N]; None: the scenario's input noise level."""
+    position_std: float | None = None
+    """sigma_p: position measurement noise in [m]; None: the scenario's output noise level."""
+    min_input_std: float = 0.05
+    """Floor on sigma_w in [N] (0.1 % of 50 N): keeps the gain from collapsing to zero."""
+    min_position_std: float = 1e-6
+    """Floor on sigma_p in [m]: keeps the innovation variance positive without noise."""
+    initial_std: tuple[float, float] = (1e-6, 1e-6)
+    """Std of the initial estimate (x1 [m], x2 [m/s]): Sec. V starts at rest at x(0) = 0, known."""
+
+    def __post_init__(self) -> None:
+        if self.input_std is not None:
+            require_nonnegative("ekf.input_std", self.input_std)
+        if self.position_std is not None:
+            require_nonnegative("ekf.position_std", self.position_std)
+        require_positive("ekf.min_input_std", self.min_input_std)
+        require_positive("ekf.min_position_std", self.min_position_std)
+        require_positive("ekf.initial_std[0]", self.initial_std[0])
+        require_positive("ekf.initial_std[1]", self.initial_std[1])
+
+    def resolve(self, scenario) -> tuple[float, float]:
+        """(sigma_w [N], sigma_p [m]) for ``scenario``."""
+        tis = scenario.tissue
+        sw = self.input_std if self.input_std is not None else scenario.noise.input_pct / 100 * tis.peak_force
+        sp = self.position_std if self.position_std is not None else scenario.noise.output_pct / 100 * tis.max_position
+        return max(sw, self.min_input_std), max(sp, self.min_position_std)
+
+
+def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
+    """The filter state (x1, x2, P11, P12, P22) at the start: x0 with the settings' initial std."""
+    s1, s2 = settings.initial_std
+    return np.array([x0[0], x0[1], s1 * s1, 0.0, s2 * s2])
+
+
+def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
+    """The filter's parameter array for ``scenario`` (layout in the module docstring)."""
+    sw, sp = settings.resolve(scenario)
+    m, d, a, b, peak = scenario.tissue.as_array()
+    return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak])
+
+
+class ExtendedKalmanFilter:
+    """EKF of (x1, x2) from the position: ``reset(x0, P0)``, then ``update(y1, u)`` each sample."""
+
+    def __init__(self, scenario, settings: EKFSettings = EKFSettings()) -> None:
+        self.settings = settings
+        self.params = ekf_params(scenario, settings)
+        self.state = np.zeros(N_STATE)
+        self.reset()
+
+    def reset(self, x0=(0.0, 0.0), P0=None) -> None:
+        """Start at ``x0`` (m, m/s) with covariance ``P0`` (2, 2); default from ``settings.initial_std``."""
+        if P0 is None:
+            P0 = np.diag(np.square(self.settings.initial_std))
+        P0 = np.asarray(P0, float)
+        self.state[:] = (x0[0], x0[1], P0[0, 0], 0.5 * (P0[0, 1] + P0[1, 0]), P0[1, 1])
+
+    def correct(self, y1: float) -> np.ndarray:
+        """Measurement update with the position ``y1`` [m]; returns x_hat_{k|k} (2,)."""
+        ekf_correct(self.params, self.state, float(y1))
+        return self.state[:2].copy()
+
+    def predict(self, u: float) -> None:
+        """Time update under the commanded force ``u`` [N] held over one sample."""
+        ekf_predict(self.params, self.state, float(u))
+
+    def update(self, y1: float, u: float) -> np.ndarray:
+        """correct(y1) then predict(u); returns the filtered estimate x_hat_{k|k} (2,)."""
+        x = self.correct(y1)
+        self.predict(u)
+        return x
+
+    @property
+    def covariance(self) -> np.ndarray:
+        s = self.state
+        return np.array([[s[2], s[3]], [s[3], s[4]]])
+
+    def filter(self, y1: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Run over a record: (x_hat_{k|k} (N, 2), P_{k|k} (N, 2, 2)) from positions and commands (N,)."""
+        n = len(y1)
+        xs = np.zeros((n, 2))
+        Ps = np.zeros((n, 2, 2))
+        _filter_loop(self.params, self.state, np.asarray(y1, float), np.asarray(u, float), xs, Ps)
+        return xs, Ps
+
+
+def _filter_loop_py(params, state, y1, u, xs, Ps):
+    for k in range(y1.shape[0]):
+        ekf_correct(params, state, y1[k])
+        xs[k, 0] = state[0]
+        xs[k, 1] = state[1]
+        Ps[k, 0, 0] = state[2]
+        Ps[k, 0, 1] = state[3]
+        Ps[k, 1, 0] = state[3]
+        Ps[k, 1, 1] = state[4]
+        ekf_predict(params, state, u[k])
+
+
+def _filter_loop(*args):
+    global _filter_loop_jit
+    if _filter_loop_jit is None:
+        from numba import njit
+
+        _filter_loop_jit = njit(cache=True)(_filter_loop_py)
+    return _filter_loop_jit(*args)
+
+
+_filter_loop_jit = None

@@ -1,0 +1,205 @@
+"""Nonlinear model predictive control (Sec. IV-D).
+
+At each re-plan time t_c (every ``applied_horizon`` t_a seconds, from t = 0) the
+controller solves the problem of Sec. IV-C over [t_c, t_c + t_p]
+(``prediction_horizon``) from the current state estimate, with a floating final
+state (optionally a terminal cost Phi, Eq. 24), by the collocation of
+:mod:`controllers.transcription`. The first t_a of the plan is applied by
+holding each interval's force over its samples; then it re-plans. The paper
+takes t_p = t_a = 1 s (Sec. V). Beyond t_f the reference holds its last value
+(rest at 0).
+
+The solver is built once per structure and each solve is warm-started from the
+previous solution shifted by t_a (primal and dual). Every solve is recorded
+(``info()["solves"]``: time, wall time, iterations, status).
+
+State estimate at re-plan (``estimator``):
+
+* ``"measurement"``: the measured (position, velocity) y_k (needs the
+  ``position_velocity`` measurement convention);
+* ``"ekf"``: the extended Kalman filter of :mod:`controllers.estimators` on the
+  position alone; it runs at every sample in both loops through the law
+  :data:`controllers.laws.TABLE_EKF`, and at a re-plan sample the plan starts from
+  its corrected estimate x_hat_{k|k}.
+
+(The true state is not offered: the runner does not pass it to controllers.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from controllers import laws
+from controllers.base import CompiledLaw, Controller, register
+from controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
+from controllers.transcription import TranscriptionOptions, problem, samples_per_interval
+from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
+
+ESTIMATORS = ("measurement", "ekf")
+WARM_STARTS = ("primal_dual", "primal", "none")
+
+
+@register("mpc")
+class MPC(Controller):
+    """Receding-horizon optimal control of Sec. IV-D.
+
+    Args:
+        prediction_horizon: t_p in [s] (paper: 1 s); a multiple of ``control_interval``.
+        applied_horizon: t_a in [s] (paper: 1 s); a multiple of ``control_interval``, <= t_p.
+        control_interval: h, the hold time of each planned force, in [s].
+        input_limit: |u| <= input_limit [N] in each plan, or None (default: unconstrained, as OLOPT).
+        terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2, e = x - x_r
+            at t_c + t_p; (0, 0) is the floating end of the paper.
+        estimator: ``"measurement"`` or ``"ekf"``.
+        ekf: :class:`~controllers.estimators.EKFSettings` (noise levels the filter assumes).
+        warm_start: ``"primal_dual"`` (shifted x, lam_g, lam_x), ``"primal"`` (x only) or ``"none"``.
+        degree, scheme, tol, max_iter: collocation and IPOPT settings.
+    """
+
+    has_compiled = True
+
+    def __init__(
+        self,
+        *,
+        prediction_horizon: float = 1.0,
+        applied_horizon: float = 1.0,
+        control_interval: float = 0.01,
+        input_limit: float | None = None,
+        terminal_weights: tuple[float, float] = (0.0, 0.0),
+        estimator: str = "measurement",
+        ekf: EKFSettings = EKFSettings(),
+        warm_start: str = "primal_dual",
+        degree: int = 3,
+        scheme: str = "radau",
+        tol: float = 1e-10,
+        max_iter: int = 500,
+    ) -> None:
+        require_positive("prediction_horizon", prediction_horizon)
+        require_positive("applied_horizon", applied_horizon)
+        if applied_horizon > prediction_horizon * (1 + 1e-12):
+            raise ConfigError("applied_horizon", applied_horizon,
+                              f"allowed: at most prediction_horizon = {prediction_horizon:g} s")
+        if input_limit is not None:
+            require_positive("input_limit", input_limit)
+        for i, wgt in enumerate(terminal_weights):
+            require_nonnegative(f"terminal_weights[{i}]", wgt)
+        require_choice("estimator", estimator, ESTIMATORS)
+        require_choice("warm_start", warm_start, WARM_STARTS)
+        if not isinstance(ekf, EKFSettings):
+            raise ConfigError("ekf", ekf, "allowed: an EKFSettings")
+        self.prediction_horizon = float(prediction_horizon)
+        self.applied_horizon = float(applied_horizon)
+        self.input_limit = input_limit
+        self.terminal_weights = tuple(float(w) for w in terminal_weights)
+        self.estimator = estimator
+        self.ekf = ekf
+        self.warm_start = warm_start
+        self.transcription = TranscriptionOptions(
+            control_interval=control_interval, degree=degree, scheme=scheme, terminal="free",
+            tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"),
+        )
+        self.n_intervals = samples_per_interval(prediction_horizon, control_interval)
+        self.n_applied_intervals = samples_per_interval(applied_horizon, control_interval)
+        self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
+        self.solves: list[dict] = []
+        self._table = np.zeros((0, 1))
+
+    # ------------------------------------------------------------------ run
+    def reset(self, scenario) -> None:
+        if self.estimator == "measurement" and scenario.conventions.measurement != "position_velocity":
+            raise ConfigError("estimator", self.estimator,
+                              "allowed: 'ekf' when only the position is measured")
+        dt = scenario.conventions.sample_period
+        self._per = samples_per_interval(self.transcription.control_interval, dt)
+        self._n_applied = self.n_applied_intervals * self._per  # samples per re-plan
+        self._n = scenario.n_samples
+        self._reference = scenario.reference
+        self._dt = dt
+        # one solver per structure, reused by every solve (cold one for the first solve)
+        self._problem = problem(scenario.tissue, scenario.weights, self.n_intervals, self.transcription)
+        self._problem_cold = (
+            problem(scenario.tissue, scenario.weights, self.n_intervals, self._cold)
+            if self.transcription.warm_start else self._problem
+        )
+        self._table = np.zeros((self._n, 1))
+        self._next = 0
+        self._prev = None
+        self.solves = []
+        if self.estimator == "ekf":
+            self._kind = laws.TABLE_EKF
+            self._params = ekf_params(scenario, self.ekf)
+            self._state = initial_state(self.ekf)  # x(0) = 0, Sec. V
+        else:
+            self._kind = laws.TABLE
+            self._params = np.zeros(1)
+            self._state = np.zeros(1)
+
+    def _estimate(self, y) -> np.ndarray:
+        if self.estimator == "ekf":
+            s = self._state.copy()  # the law applies this very correction at this sample
+            ekf_correct(self._params, s, float(y[0]))
+            return s[:2]
+        return np.array([y[0], y[1]], dtype=float)
+
+    def _plan(self, k: int, t: float, y) -> None:
+        """Solve at sample k and write the applied part of the plan into table rows k.. ."""
+        x0 = self._estimate(y)
+        pr = self._problem if self._prev is not None else self._problem_cold
+        ref = pr.reference_samples(self._reference, t)
+        start = None
+        if self._prev is not None and self.warm_start != "none":
+            start = pr.shift(self._prev, self.n_applied_intervals)
+            if self.warm_start == "primal":
+                start = {"x": start["x"]}
+        sol = pr.solve(
+            x0, ref, t0=t, x_final=(float(ref[-1, -1, 0]), float(ref[-1, -1, 1])),
+            terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
+        )
+        self._prev = sol.raw
+        k1 = min(k + self._n_applied, self._n)
+        u = np.repeat(sol.u[: self.n_applied_intervals], self._per)
+        self._table[k:k1, 0] = u[: k1 - k]
+        self.solves.append({
+            "t": float(t), "wall_time": sol.stats["wall_time"], "iterations": sol.stats["iterations"],
+            "status": sol.stats["status"], "objective": sol.objective, "warm": start is not None,
+        })
+        self._next = k1
+
+    def act(self, k, t, y) -> float:
+        if k == self._next:
+            self._plan(k, t, y)
+        if self._kind == laws.TABLE_EKF:
+            return laws.table_ekf_law(self._params, self._state, self._table[k], y[0], y[1])
+        return laws.table_law(self._params, self._state, self._table[k], y[0], y[1])
+
+    def compiled(self, k, t, y) -> CompiledLaw:
+        if k != self._next:
+            raise RuntimeError(f"MPC re-plans at sample {self._next}, was asked at {k}")
+        self._plan(k, t, y)
+        return CompiledLaw(self._kind, self._params, self._state, self._table, self._next)
+
+    def info(self) -> dict[str, Any]:
+        walls = np.array([s["wall_time"] for s in self.solves]) if self.solves else np.zeros(0)
+        iters = np.array([s["iterations"] for s in self.solves]) if self.solves else np.zeros(0)
+        return {
+            "name": self.name,
+            "prediction_horizon": self.prediction_horizon,
+            "applied_horizon": self.applied_horizon,
+            "input_limit": self.input_limit,
+            "terminal_weights": list(self.terminal_weights),
+            "estimator": self.estimator,
+            "ekf": asdict(self.ekf) if self.estimator == "ekf" else None,
+            "warm_start": self.warm_start,
+            "transcription": asdict(self.transcription),
+            "n_solves": len(self.solves),
+            "solve_wall_time": {
+                "total": float(walls.sum()),
+                "median": float(np.median(walls)) if walls.size else 0.0,
+                "p99": float(np.percentile(walls, 99)) if walls.size else 0.0,
+            },
+            "iterations_total": int(iters.sum()),
+            "solves": list(self.solves),
+        }

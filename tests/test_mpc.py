@@ -1,0 +1,157 @@
+"""Model predictive control (Sec. IV-D) against the optimal open loop, and its two loop paths.
+
+Structural checks use a short reference (ramps of 0.5 s, t_f = 3 s) at a 1 ms sample
+period; the paper comparison runs the full 20 s at 0.1 ms (a few seconds: each MPC
+solve of the paper's 1 s horizon takes ~10 ms).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers import make
+from graspsim.errors import ConfigError, SolverError
+from graspsim.presets import Conventions, Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+
+SHORT = ReferenceSpec(hold_start=0.5, hold_end=1.5, ramp_down_end=2.0, corner_width=0.15, t_final=3.0)
+COARSE = Conventions(sample_period=1e-3)
+
+
+@pytest.fixture(scope="module")
+def short():
+    return Scenario(reference_spec=SHORT, conventions=COARSE)
+
+
+@pytest.fixture(scope="module")
+def open_loop(short):
+    return run(make("olopt"), short)
+
+
+def test_full_horizon_mpc_is_the_open_loop(short, open_loop):
+    """t_p = t_a = t_f: one solve over the whole run is the open-loop problem of Eq. 12-18.
+
+    With a stiff terminal cost Phi = w |x(t_f)|^2 (w = 1e8) the penalty enforces Eq. 18
+    to O(1/w): J and u then equal OLOPT's to solver tolerance (measured 2e-12 relative
+    in J, 7e-11 N in u; allowed 1e-9 and 1e-8 N).
+    """
+    c = make("mpc", prediction_horizon=3.0, applied_horizon=3.0, terminal_weights=(1e8, 1e8))
+    r = run(c, short)
+    assert c.info()["n_solves"] == 1
+    assert abs(r.cost.total - open_loop.cost.total) / open_loop.cost.total < 1e-9
+    np.testing.assert_allclose(r.u_cmd, open_loop.u_cmd, rtol=0, atol=1e-8)
+
+
+def test_free_end_effect_decays_with_the_slow_optimal_pole(short, open_loop):
+    """Floating end (Eq. 24, Phi = 0) against x(t_f) = 0: an end effect, decaying backwards in time.
+
+    The optimal loop's linearisation at rest has a slow pole (LQR on Eq. 3 at p = 0:
+    -1.14/s, near -sqrt(q1/q2) = -1/s, and a fast one at -341/s), so the difference in u
+    falls like exp(-1.14 (t_f - t)) from 6.5e-3 N at t_f. The free end is a relaxation:
+    its NLP objective is the lower one; J differs by 7.6e-5 relative (allowed 2e-4).
+    """
+    import scipy.linalg as sla
+
+    from graspsim.tissue import linearization
+
+    A, B = linearization(0.0, short.tissue)
+    rho = short.weights.rho(short.tissue)
+    P = sla.solve_continuous_are(A, B, np.eye(2), np.array([[rho]]))
+    slow = -max(np.linalg.eigvals(A - B @ (B.T @ P) / rho).real)
+    c = make("mpc", prediction_horizon=3.0, applied_horizon=3.0)
+    r = run(c, short)
+    assert c.solves[0]["objective"] <= open_loop.controller_info["solver"]["objective"]
+    assert abs(r.cost.total - open_loop.cost.total) / open_loop.cost.total < 2e-4
+    du = np.abs(r.u_cmd - open_loop.u_cmd)
+    t = r.t[:-1]
+    end = du[t >= 2.5].max()
+    early = du[t < 0.5].max()
+    assert early < 3.0 * end * np.exp(-slow * 2.5)
+
+
+def test_cost_approaches_open_loop_as_prediction_horizon_grows(short, open_loop):
+    """Paper, Sec. V-E: enlarging t_p brings MPC's J towards OLOPT's (t_a = 0.25 s fixed).
+
+    J may not fall strictly at every step (re-planning is not monotone in general), so
+    we ask for a 2 % slack per step, a clear overall fall, and J(2 s) within 0.5 % of OLOPT
+    (it may even dip below it by the free-end effect, < 1e-3: see the test above).
+    """
+    J = []
+    for tp in (0.25, 0.5, 1.0, 2.0):
+        J.append(run(make("mpc", prediction_horizon=tp, applied_horizon=0.25), short).cost.total)
+    J0 = open_loop.cost.total
+    assert all(j >= J0 * (1 - 1e-3) for j in J)
+    assert all(b <= a * 1.02 for a, b in zip(J, J[1:]))
+    assert J[-1] < J[0]
+    assert abs(J[-1] - J0) / J0 < 5e-3
+
+
+@pytest.mark.parametrize("estimator", ["measurement", "ekf"])
+def test_plain_and_compiled_paths_equal(estimator):
+    """The plain loop re-plans at the same samples from the same estimate: same numbers.
+
+    The plant's compiled and Python RK4 round differently (~1e-16 m), so IPOPT sees
+    inputs that differ at round-off; its answers then agree to ~1e-10 N.
+    """
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE).with_noise(1.0, 2.0, seed=5)
+    a = run(make("mpc", estimator=estimator, applied_horizon=0.5), sc, fast=True)
+    b = run(make("mpc", estimator=estimator, applied_horizon=0.5), sc, fast=False)
+    assert a.controller_info["n_solves"] == b.controller_info["n_solves"] == 6
+    np.testing.assert_allclose(a.u_cmd, b.u_cmd, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-10)
+    assert abs(a.cost.total - b.cost.total) <= 1e-8 * a.cost.total
+
+
+def test_input_limit(short):
+    """With |u| <= 24 N (below the 25 N hold force) every planned force obeys the bound."""
+    r = run(make("mpc", input_limit=24.0), short)
+    assert r.u_cmd.max() <= 24.0 + 1e-6
+    assert r.u_cmd.max() > 23.9
+
+
+def test_solves_are_recorded_and_warm_started(short):
+    c = make("mpc", applied_horizon=0.5)
+    run(c, short)
+    info = c.info()
+    assert info["n_solves"] == 6
+    assert [s["warm"] for s in info["solves"]] == [False] + [True] * 5
+    assert all(s["status"] == "Solve_Succeeded" for s in info["solves"])
+    assert info["solve_wall_time"]["median"] > 0
+
+
+def test_not_converged_raises_solver_error(short):
+    with pytest.raises(SolverError) as exc:
+        run(make("mpc", max_iter=1), short)
+    assert "Maximum_Iterations_Exceeded" in exc.value.status
+
+
+def test_options_are_validated():
+    with pytest.raises(ConfigError, match="applied_horizon"):
+        make("mpc", prediction_horizon=0.5, applied_horizon=1.0)
+    with pytest.raises(ConfigError, match="estimator"):
+        make("mpc", estimator="true")
+    with pytest.raises(ConfigError, match="control_interval"):
+        make("mpc", prediction_horizon=1.0, control_interval=0.003)
+    sc = Scenario(reference_spec=SHORT, conventions=Conventions(sample_period=1e-3, measurement="position"))
+    with pytest.raises(ConfigError, match="estimator"):
+        make("mpc").reset(sc)
+
+
+def test_paper_noise_free_open_loop_beats_mpc():
+    """Sec. V-A, paper preset (0.1 ms, ODE, 20 s): OLOPT <= MPC (paper: 6.931e-7 <= 7.333e-7).
+
+    OLOPT minimises J over all held-force sequences on the same mesh with the same
+    end state; MPC's plans are feasible for that problem, so OLOPT's J can only be lower.
+    """
+    sc = Scenario()
+    J_ol = run(make("olopt"), sc).cost.total
+    c = make("mpc")
+    J_mpc = run(c, sc).cost.total
+    print(f"\nnoise-free paper preset: OLOPT J = {J_ol:.4e}, MPC J = {J_mpc:.4e}, "
+          f"MPC/OLOPT = {J_mpc / J_ol:.4f} (paper 7.333e-7 / 6.931e-7 = {7.333 / 6.931:.4f})")
+    assert c.info()["n_solves"] == 20
+    assert J_ol <= J_mpc
+    # within the paper's own ratio band: MPC is "slightly worse" (paper: +5.8 %)
+    assert J_mpc / J_ol < 1.2
