@@ -316,9 +316,10 @@ class PIDCost:
     run raises :class:`SimulationDiverged` costs :data:`DIVERGED_COST`.
     """
 
-    def __init__(self, scenario, *, backend: str = "ode", pid_options=None) -> None:
+    def __init__(self, scenario, *, backend: str = "ode", pid_options=None, workers: int = 1) -> None:
         from graspsim.noise import draw_noise
 
+        self.workers = int(workers)
         self.scenario = scenario
         self.backend = backend
         self.pid_options = pid_options
@@ -326,26 +327,34 @@ class PIDCost:
         self.n_evaluations = 0
         self.n_diverged = 0
 
-    def one(self, kp: float, ki: float, kd: float) -> float:
+    def _run(self, kp: float, ki: float, kd: float) -> float:
         from controllers.pid import PID, PIDGains
         from graspsim.runner import run
 
-        self.n_evaluations += 1
         ctrl = PID(gains=PIDGains(float(kp), float(ki), float(kd)), options=self.pid_options)
         try:
             r = run(ctrl, self.scenario, backend=self.backend, fast=True, noise=self.noise)
         except SimulationDiverged:
-            self.n_diverged += 1
             return DIVERGED_COST
         j = r.cost.total
-        if not np.isfinite(j):
-            self.n_diverged += 1
-            return DIVERGED_COST
-        return float(j)
+        return float(j) if np.isfinite(j) else DIVERGED_COST
+
+    def one(self, kp: float, ki: float, kd: float) -> float:
+        return float(self(np.array([[kp, ki, kd]]))[0])
 
     def __call__(self, batch: np.ndarray) -> np.ndarray:
+        """Costs of a (n, 3) batch; with ``workers`` > 1 on a thread pool (the compiled loop frees the GIL)."""
         batch = np.atleast_2d(np.asarray(batch, dtype=float))
-        return np.array([self.one(*row) for row in batch])
+        if self.workers > 1 and len(batch) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=self.workers) as pool:
+                f = np.array(list(pool.map(lambda row: self._run(*row), batch)))
+        else:
+            f = np.array([self._run(*row) for row in batch])
+        self.n_evaluations += len(batch)
+        self.n_diverged += int(np.sum(f == DIVERGED_COST))
+        return f
 
 
 def tune_pid(
@@ -360,6 +369,7 @@ def tune_pid(
     sample_period: float | None = None,
     options: PSOOptions | None = None,
     pid_options=None,
+    workers: int = 1,
 ) -> TuningResult:
     """Tune (Kp, Ki, Kd) by PSO on J of the noisy closed loop (Sec. IV-A).
 
@@ -373,11 +383,12 @@ def tune_pid(
         sample_period: run the tuning at this period [s] instead of the scenario's (faster).
         options: :class:`PSOOptions`.
         pid_options: :class:`controllers.pid.PIDOptions` of the tuned controller.
+        workers: threads evaluating each swarm generation (the batch) in parallel.
     """
     t0 = time.perf_counter()
     noise_seed, rng = _tuning_seeds(seed)
     sc = _tuning_scenario(scenario, noise, noise_seed, sample_period)
-    cost = PIDCost(sc, backend=backend, pid_options=pid_options)
+    cost = PIDCost(sc, backend=backend, pid_options=pid_options, workers=workers)
     best, trace = minimize(cost, bounds, rng=rng, n_particles=n_particles, iterations=iterations, options=options)
     from controllers.pid import PIDGains
 
@@ -405,6 +416,7 @@ def grid_search_pid(
     noise: tuple[float, float] = DEFAULT_NOISE,
     sample_period: float | None = None,
     pid_options=None,
+    workers: int = 1,
 ) -> TuningResult:
     """Exhaustive search of (Kp, Ki, Kd) on an evenly spaced grid, end points included.
 
@@ -419,7 +431,7 @@ def grid_search_pid(
     grid = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
     noise_seed, _ = _tuning_seeds(seed)
     sc = _tuning_scenario(scenario, noise, noise_seed, sample_period)
-    cost = PIDCost(sc, backend=backend, pid_options=pid_options)
+    cost = PIDCost(sc, backend=backend, pid_options=pid_options, workers=workers)
     f = cost(grid)
     i = int(np.argmin(f))
     from controllers.pid import PIDGains
@@ -459,6 +471,7 @@ def compare_pso_grid(
     backend: str = "ode",
     noise: tuple[float, float] = DEFAULT_NOISE,
     sample_period: float | None = None,
+    workers: int = 1,
 ) -> dict:
     """PSO and grid search on the same cost and noise: both optima, J, evaluations, seconds.
 
@@ -466,7 +479,8 @@ def compare_pso_grid(
     ``grid_spacing`` the grid step per gain, to judge "almost equivalent" (Sec. IV-A):
     gains that differ by less than one grid step are as close as the grid can tell.
     """
-    common = dict(bounds=bounds, seed=seed, backend=backend, noise=noise, sample_period=sample_period)
+    common = dict(bounds=bounds, seed=seed, backend=backend, noise=noise, sample_period=sample_period,
+                  workers=workers)
     pso = tune_pid(scenario, n_particles=n_particles, iterations=iterations, **common)
     grid = grid_search_pid(scenario, points_per_axis=points_per_axis, **common)
     lo, hi = _as_bounds(bounds)

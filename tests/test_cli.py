@@ -77,3 +77,16 @@ def test_crosscheck_reports_agreement(capsys):
     out = json.loads(capsys.readouterr().out)
     row = out["rows"][0]
     assert row["ok"] and row["position"] < 1e-9
+
+
+def test_tune_pid_reports_pso_beside_grid(capsys):
+    assert main(["tune-pid", "--particles", "3", "--iterations", "1", "--points", "2",
+                 "--tune-sample-period", "1e-3", "--workers", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["pso"]["n_evaluations"] == 6 and out["grid"]["n_evaluations"] == 8
+    assert out["pso"]["J"] > 0 and out["grid"]["J"] > 0
+
+
+def test_tune_pid_refuses_an_empty_box():
+    proc = subprocess.run([sys.executable, "-m", "graspsim", "tune-pid", "--kp", "5", "1"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "--kp" in proc.stderr and "Traceback" not in proc.stderr

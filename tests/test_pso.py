@@ -135,6 +135,14 @@ def test_tune_pid_tiny_budget_is_finite_in_bounds_and_reproducible():
     assert a.config["sample_period"] == 1e-3 and a.config["noise"]["input_pct"] == 1.0
 
 
+def test_swarm_batch_on_two_threads_gives_the_same_tuning():
+    # the batch is evaluated in parallel, each candidate on the same noise: order-free, equal
+    sc = Scenario()
+    a = tune_pid(sc, seed=5, n_particles=4, iterations=1, workers=1, **TINY)
+    b = tune_pid(sc, seed=5, n_particles=4, iterations=1, workers=2, **TINY)
+    assert (a.gains, a.cost, a.trace) == (b.gains, b.cost, b.trace)
+
+
 def test_grid_search_tiny_budget_and_compare():
     sc = Scenario()
     g1 = grid_search_pid(sc, points_per_axis=2, seed=3, **TINY)

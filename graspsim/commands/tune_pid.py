@@ -1,0 +1,54 @@
+"""``graspsim tune-pid``: PSO (Sec. IV-A) beside the exhaustive grid search, on the same noise."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from graspsim.commands.common import add_scenario_options, natural, number, percent, positive_int, scenario_from_args
+
+
+def add_parser(sub):
+    p = sub.add_parser("tune-pid", help="tune PID gains by particle swarm and by grid search; compare")
+    p.add_argument("--seed", type=natural, default=0, help="noise and swarm seed (default 0)")
+    p.add_argument("--particles", type=positive_int, default=16, help="swarm size (default 16)")
+    p.add_argument("--iterations", type=natural, default=20, help="swarm moves (default 20)")
+    p.add_argument("--points", type=positive_int, default=8, help="grid points per gain (default 8)")
+    p.add_argument("--tune-input-noise", type=percent, default=1.0, help="input noise during tuning, %% (default 1)")
+    p.add_argument("--tune-output-noise", type=percent, default=1.0, help="output noise during tuning, %% (default 1)")
+    p.add_argument("--tune-sample-period", type=number, default=None, help="tune at this period in s (default: the scenario's)")
+    p.add_argument("--kp", type=number, nargs=2, default=(100.0, 2000.0), metavar=("LO", "HI"))
+    p.add_argument("--ki", type=number, nargs=2, default=(0.0, 8000.0), metavar=("LO", "HI"))
+    p.add_argument("--kd", type=number, nargs=2, default=(0.0, 30.0), metavar=("LO", "HI"))
+    p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="threads per swarm batch")
+    p.add_argument("--skip-grid", action="store_true", help="PSO only")
+    p.add_argument("--out", type=Path, help="also write the JSON here")
+    add_scenario_options(p)
+    return p
+
+
+def main(args) -> int:
+    from controllers.pso import compare_pso_grid, tune_pid
+    from graspsim.errors import ConfigError
+
+    for name in ("kp", "ki", "kd"):
+        lo, hi = getattr(args, name)
+        if not (0 <= lo < hi):
+            raise ConfigError(f"--{name}", [lo, hi], "allowed: 0 <= LO < HI")
+    scenario = scenario_from_args(args)
+    bounds = (tuple(args.kp), tuple(args.ki), tuple(args.kd))
+    common = dict(bounds=bounds, seed=args.seed, noise=(args.tune_input_noise, args.tune_output_noise),
+                  sample_period=args.tune_sample_period, workers=args.workers)
+    if args.skip_grid:
+        result = {"pso": tune_pid(scenario, n_particles=args.particles, iterations=args.iterations, **common).summary()}
+    else:
+        result = compare_pso_grid(scenario, n_particles=args.particles, iterations=args.iterations,
+                                  points_per_axis=args.points, **common)
+    text = json.dumps(result, indent=2, default=float)
+    if args.out is not None:
+        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+        tmp.write_text(text + "\n")
+        tmp.replace(args.out)
+    print(text)
+    return 0
