@@ -1,0 +1,113 @@
+"""The extended Kalman filter of controllers.estimators on the position alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers import laws, make
+from controllers.estimators import EKFSettings, ExtendedKalmanFilter, ekf_predict, initial_state
+from graspsim.errors import ConfigError
+from graspsim.plants.ode import rk4_step
+from graspsim.presets import Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+
+SHORT = ReferenceSpec(hold_start=0.5, hold_end=1.5, ramp_down_end=2.0, corner_width=0.15, t_final=3.0)
+
+
+@pytest.fixture(scope="module")
+def noisy_run():
+    """The open loop at 0.1 ms under 2 % input and 5 % output noise (30 000 samples)."""
+    sc = Scenario(reference_spec=SHORT).with_noise(2.0, 5.0, seed=11)
+    return sc, run(make("olopt"), sc)
+
+
+def test_estimate_error_is_far_below_measurement_noise_and_covered(noisy_run):
+    """Error well under sigma_p = 3.66 mm, and inside the filter's own 3-sigma on >= 95 % of samples.
+
+    A consistent filter puts 99.7 % of Gaussian errors inside 3 sigma; the linearisation
+    and the force limit make it only approximately Gaussian, so we ask for 95 %.
+    Measured: RMS x1 error 0.11 mm (33x below sigma_p), 3-sigma coverage 99.9 % and 99.9 %.
+    """
+    sc, r = noisy_run
+    ekf = ExtendedKalmanFilter(sc)
+    xs, Ps = ekf.filter(r.y[:, 0], r.u_cmd)
+    err = xs - r.x[:-1]
+    sigma_p = 0.05 * sc.tissue.max_position
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    assert rms[0] < sigma_p / 20
+    meas_rms = np.sqrt(np.mean((r.y[:, 0] - r.x[:-1, 0]) ** 2))
+    assert rms[0] < meas_rms / 20
+    for i in range(2):
+        cover = np.mean(np.abs(err[:, i]) <= 3.0 * np.sqrt(Ps[:, i, i]))
+        assert cover >= 0.95, (i, cover)
+
+
+def test_step_api_equals_record_filter(noisy_run):
+    """update(y, u) sample by sample gives the same estimates as filter() (same functions)."""
+    sc, r = noisy_run
+    a = ExtendedKalmanFilter(sc)
+    xs, _ = a.filter(r.y[:2000, 0], r.u_cmd[:2000])
+    b = ExtendedKalmanFilter(sc)
+    b.reset((0.0, 0.0))
+    ys = np.array([b.update(r.y[k, 0], r.u_cmd[k]) for k in range(2000)])
+    np.testing.assert_allclose(ys, xs, rtol=0, atol=1e-15)
+
+
+def test_transition_jacobian_matches_finite_differences():
+    """The covariance propagation's F = I + A dt + (A dt)^2/2 is the Jacobian of the RK4 step.
+
+    F freezes the stiffness k(x1) over the step; the true Jacobian sees it change by
+    beta k x2 dt, a term beta (k/m) |x2| dt^2 / 2 in F (5.1e-7 at x1 = 40 mm, x2 = -20 mm/s,
+    dt = 0.1 ms; measured 5.4e-7), so F F^T matches J J^T to twice that.
+    """
+    sc = Scenario()
+    m, d, a, b, _ = sc.tissue.as_array()
+    dt = 1e-4
+    params = np.array([m, d, a, b, dt, 0.0, 1.0, 50.0])
+    x = np.array([0.04, -0.02])
+    eps = 1e-7
+    J = np.zeros((2, 2))
+    for i in range(2):
+        dx = np.zeros(2)
+        dx[i] = eps
+        p = np.array(rk4_step(*(x + dx), 10.0, dt, m, d, a, b))
+        q = np.array(rk4_step(*(x - dx), 10.0, dt, m, d, a, b))
+        J[:, i] = (p - q) / (2 * eps)
+    # propagate P = e_i e_j^T pieces: P' = F P F^T -> with P = I, P' = F F^T
+    s = np.array([x[0], x[1], 1.0, 0.0, 1.0])
+    ekf_predict(params, s, 10.0)
+    FFt = np.array([[s[2], s[3]], [s[3], s[4]]])
+    k = a * b * np.exp(b * x[0])
+    bound = b * k / m * abs(x[1]) * dt**2 / 2
+    np.testing.assert_allclose(FFt, J @ J.T, rtol=0, atol=2.0 * bound)
+
+
+def test_noise_free_estimate_tracks_the_true_state():
+    """Without noise the filter (same model, same RK4) follows the plant to ~1e-9 m."""
+    sc = Scenario(reference_spec=SHORT)
+    r = run(make("olopt"), sc)
+    xs, _ = ExtendedKalmanFilter(sc).filter(r.y[:, 0], r.u_cmd)
+    assert np.abs(xs[:, 0] - r.x[:-1, 0]).max() < 1e-9
+    assert np.abs(xs[:, 1] - r.x[:-1, 1]).max() < 1e-7
+
+
+def test_compiled_law_runs_the_same_filter(noisy_run):
+    """laws.evaluate(TABLE_EKF) applies the table and advances the very same filter."""
+    sc, r = noisy_run
+    ekf = ExtendedKalmanFilter(sc)
+    state = initial_state(ekf.settings)
+    table = r.u_cmd[:, None]
+    for k in range(500):
+        u = laws.evaluate(laws.TABLE_EKF, ekf.params, state, table[k], r.y[k, 0], r.y[k, 1])
+        assert u == table[k, 0]
+        ekf.update(r.y[k, 0], r.u_cmd[k])
+    np.testing.assert_array_equal(state, ekf.state)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ConfigError, match="ekf.input_std"):
+        EKFSettings(input_std=-1.0)
+    with pytest.raises(ConfigError, match="ekf.min_position_std"):
+        EKFSettings(min_position_std=0.0)
