@@ -28,7 +28,7 @@ import numpy as np
 
 from controllers import laws
 from controllers.base import CompiledLaw, Controller, register
-from graspsim.errors import ConfigError, require_choice, require_nonnegative
+from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 DERIVATIVES = ("velocity", "difference")
 
@@ -57,33 +57,37 @@ class PIDGains:
 class PIDOptions:
     """How the derivative is taken, filtered, and how the integrator is protected.
 
-    The derivative filter is off by default (``derivative_filter = 0``). Under the
-    paper preset the sensor measures the velocity (``measurement =
-    "position_velocity"``) and the derivative is e' = x2r - y2 with no
-    differentiation at all: 5 % velocity noise (3.66 mm/s) reaches the force as
-    only Kd x 3.66 mm/s = 0.03 N, far below the Kp x 3.66 mm = 2.6 N of the
-    position noise, so a filter would only add phase lag. With ``derivative =
-    "difference"`` (required when only the position is measured) the backward
-    difference turns position noise sigma into a velocity noise sqrt(2) sigma / dt
-    (52 m/s at 5 %, 0.1 ms: Kd x 52 = 414 N, far past the 50 N limit); there a
-    filter of tau ~ 1-10 ms is needed and should be set explicitly. The velocity
-    "instability" the paper reports for PID under output noise thus depends on
-    this choice, which is recorded in :meth:`PID.info`.
+    Default: the textbook PID of a controller that "requires only minimal knowledge
+    of the system" (Sec. IV-A): the derivative of the measured *position* error by
+    backward difference, through a first-order filter of time constant
+    tau = Td / N with Td = Kd / Kp and N = 10 (Astrom & Hagglund's usual N in
+    2..20; 1.1 ms for the paper's gains). This is what the paper's numbers imply:
+    with it our PID costs 0.97x, 1.05x, 1.14x and 1.11x the paper's J without
+    noise, with 5 % input, 5 % output and both noises, and it shows the paper's
+    velocity "instability" under output noise -- the differentiated position
+    noise, sqrt(2) sigma / dt before the filter. With ``derivative =
+    "velocity"`` (e' = x2r - y2 from a measured velocity) 5 % velocity noise
+    reaches the force as only Kd x 3.66 mm/s = 0.03 N; the output-noise cost then
+    falls to ~1/12 of the paper's. The choice is recorded in :meth:`PID.info`.
     """
 
-    derivative: str = "velocity"
+    derivative: str = "difference"
     """``"velocity"``: e' = x2r - y2 from the measured velocity; ``"difference"``:
     e' = x2r - (y1_k - y1_{k-1}) / dt, the backward difference of the measured position."""
-    derivative_filter: float = 0.0
+    derivative_filter: float | None = None
     """Time constant tau in [s] of a first-order low-pass on e' (exact discretisation,
-    coefficient exp(-dt/tau)); 0 turns it off."""
+    coefficient exp(-dt/tau)); 0 turns it off; None is Td / N = Kd / (N Kp)."""
+    filter_ratio: float = 10.0
+    """N of tau = Td / N when ``derivative_filter`` is None."""
     anti_windup: bool = True
     """Conditional integration: hold the integral while |u| >= peak force and e pushes
     further into saturation. (The +-peak force limit itself is always on, in the plant.)"""
 
     def __post_init__(self) -> None:
         require_choice("pid.derivative", self.derivative, DERIVATIVES)
-        require_nonnegative("pid.derivative_filter", self.derivative_filter)
+        if self.derivative_filter is not None:
+            require_nonnegative("pid.derivative_filter", self.derivative_filter)
+        require_positive("pid.filter_ratio", self.filter_ratio)
         if not isinstance(self.anti_windup, bool):
             raise ConfigError("pid.anti_windup", self.anti_windup, "allowed: True or False")
 
@@ -129,6 +133,14 @@ class PID(Controller):
         self._state = np.zeros(4)
         self._table = np.zeros((0, 2))
 
+    @property
+    def filter_time_constant(self) -> float:
+        """tau of the derivative filter in [s]: the option, or Td / N = Kd / (N Kp)."""
+        o, g = self.options, self.gains
+        if o.derivative_filter is not None:
+            return o.derivative_filter
+        return g.kd / (o.filter_ratio * g.kp) if g.kp > 0 else 0.0
+
     def reset(self, scenario) -> None:
         conv = scenario.conventions
         opt = self.options
@@ -142,7 +154,7 @@ class PID(Controller):
         n = scenario.n_samples
         x1r, x2r, _ = scenario.reference_samples()
         self._table = np.ascontiguousarray(np.stack([x1r[:n], x2r[:n]], axis=1))
-        tau = opt.derivative_filter
+        tau = self.filter_time_constant
         fa = math.exp(-dt / tau) if tau > 0.0 else 0.0
         self._params = np.array(
             [
@@ -166,4 +178,5 @@ class PID(Controller):
         return CompiledLaw(laws.PID, self._params, self._state, self._table, self._table.shape[0])
 
     def info(self) -> dict:
-        return {"name": self.name, **asdict(self.gains), **asdict(self.options)}
+        return {"name": self.name, **asdict(self.gains), **asdict(self.options),
+                "filter_time_constant": self.filter_time_constant}

@@ -23,7 +23,9 @@ def test_paper_gains_are_the_default():
     assert PIDGains() == PIDGains(720.0, 3100.0, 8.0)
     c = make("pid")
     assert (c.gains.kp, c.gains.ki, c.gains.kd) == (720.0, 3100.0, 8.0)
-    assert c.options.derivative == "velocity"
+    # the textbook derivative: differenced position, filtered at Td / N with N = 10
+    assert c.options.derivative == "difference"
+    assert c.filter_time_constant == pytest.approx(8.0 / (10 * 720.0), rel=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -44,12 +46,12 @@ def test_bad_options_name_their_field(kwargs, field):
 def test_position_only_measurement_needs_difference_derivative():
     sc = Scenario(conventions=Conventions(sample_period=1e-3, measurement="position"))
     with pytest.raises(ConfigError) as exc:
-        run(PID(), sc)
+        run(PID(derivative="velocity"), sc)
     assert exc.value.field == "pid.derivative"
     # the backward difference works there, and without noise tracks like the velocity form:
     # (y_k - y_{k-1})/dt is the velocity half a period earlier, an O(dt) change of J.
-    j_diff = run(PID(derivative="difference"), sc).cost.total
-    j_vel = run(PID(), replace(sc, conventions=Conventions(sample_period=1e-3))).cost.total
+    j_diff = run(PID(derivative="difference", derivative_filter=0.0), sc).cost.total
+    j_vel = run(PID(derivative="velocity", derivative_filter=0.0), replace(sc, conventions=Conventions(sample_period=1e-3))).cost.total
     assert abs(j_diff - j_vel) / j_vel < 0.05
 
 
@@ -125,7 +127,8 @@ def test_small_step_decays_at_the_dominant_pole():
     lam = lam if lam.imag > 0 else np.conj(lam)
     assert lam.imag > 0  # the dominant pole is the complex pair
 
-    r = run(PID(gains=PIDGains(kp, ki, kd)), sc, backend="ode")
+    # the continuous PID of the polynomial: derivative from the velocity, no filter
+    r = run(PID(gains=PIDGains(kp, ki, kd), derivative="velocity", derivative_filter=0.0), sc, backend="ode")
     e = r.x[:, 0] - p0
     h = 5e-3
     stride = int(round(h / dt))
