@@ -261,33 +261,26 @@ class CollocationProblem:
     def shift(self, raw: dict, n: int) -> dict:
         """Primal/dual start for a horizon ``n`` intervals later: shift, pad with the last interval."""
         K, d = self.K, self.d
-        out = {}
-        x = raw["x"]
-        Z = x[: self._nz].reshape(K + 1, 2)
-        ZC = x[self._nz : self._nz + self._nzc].reshape(K, 2 * d)
-        U = x[self._nz + self._nzc :]
-        out["x"] = np.concatenate(
-            [_shift_rows(Z, n).ravel(), _shift_rows(ZC, n).ravel(), _shift_rows(U, n)]
-        )
-        for key, nw in (("lam_x", None), ("lam_g", None)):
-            if key not in raw:
-                continue
-            v = raw[key]
-            if key == "lam_x":
-                Z = v[: self._nz].reshape(K + 1, 2)
-                ZC = v[self._nz : self._nz + self._nzc].reshape(K, 2 * d)
-                U = v[self._nz + self._nzc :]
-                out[key] = np.concatenate(
-                    [_shift_rows(Z, n).ravel(), _shift_rows(ZC, n).ravel(), _shift_rows(U, n)]
-                )
-            else:
-                gi = v[:2]
-                gc = v[2 : 2 + 2 * d * K].reshape(K, 2 * d)
-                gk = v[2 + 2 * d * K : 2 + 2 * d * K + 2 * K].reshape(K, 2)
-                rest = v[2 + 2 * d * K + 2 * K :]
-                out[key] = np.concatenate(
-                    [gi, _shift_rows(gc, n).ravel(), _shift_rows(gk, n).ravel(), rest]
-                )
+
+        def shift_w(v):
+            Z = v[: self._nz].reshape(K + 1, 2)
+            ZC = v[self._nz : self._nz + self._nzc].reshape(K, 2 * d)
+            U = v[self._nz + self._nzc :]
+            return np.concatenate(
+                [_shift_rows(Z, n).ravel(), _shift_rows(ZC, n).ravel(), _shift_rows(U, n)]
+            )
+
+        out = {"x": shift_w(raw["x"])}
+        if "lam_x" in raw:
+            out["lam_x"] = shift_w(raw["lam_x"])
+        if "lam_g" in raw:
+            v = raw["lam_g"]
+            i0, i1, i2 = 2, 2 + 2 * d * K, 2 + 2 * d * K + 2 * K
+            gc = v[i0:i1].reshape(K, 2 * d)
+            gk = v[i1:i2].reshape(K, 2)
+            out["lam_g"] = np.concatenate(
+                [v[:i0], _shift_rows(gc, n).ravel(), _shift_rows(gk, n).ravel(), v[i2:]]
+            )
         return out
 
     # ------------------------------------------------------------------ solve

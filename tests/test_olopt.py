@@ -149,3 +149,19 @@ def test_input_limit_is_respected(short):
     lim = solve_open_loop(short, options=TranscriptionOptions(terminal="fixed"), input_limit=24.0)
     assert lim.u.max() <= 24.0 + 1e-6
     assert lim.objective > free.objective
+
+
+@pytest.mark.slow
+def test_paper_open_loop_converges_to_the_indirect_optimum():
+    """Paper problem (t_f = 20 s): J of the held-force optimum falls towards the BVP's as h shrinks.
+
+    Measured: 6.719e-7 (20 ms), 5.113e-7 (10 ms), 4.860e-7 (5 ms); BVP 4.788e-7.
+    (The paper reports 6.931e-7, above the continuous optimum.)
+    """
+    sc = Scenario()
+    Jb = solve_pontryagin_bvp(sc).objective
+    J = [solve_open_loop(sc, options=TranscriptionOptions(control_interval=h, terminal="fixed")).objective
+         for h in (0.02, 0.01, 0.005)]
+    print(f"\nOLOPT J(h=20, 10, 5 ms) = {J}, BVP J = {Jb:.4e}")
+    assert J[0] > J[1] > J[2] > Jb * (1 - 1e-4)
+    assert (J[2] - Jb) / Jb < 0.02
