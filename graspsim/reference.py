@@ -1,9 +1,18 @@
 """The ramp-hold-ramp grasp reference with smooth corners (Sec. II-B, Fig. 2) and u_r(t) (Eq. 5).
 
-Each ramp is a *linear segment with parabolic blends* (LSPB), the textbook
-robot trajectory: constant acceleration for ``corner_width`` seconds, constant
-velocity, constant deceleration for ``corner_width`` seconds. Position and
-velocity are continuous; acceleration is piecewise constant. With the paper's
+Each ramp is a linear segment with smooth blends, the textbook robot
+trajectory: the velocity rises from 0 to the cruise velocity V over
+``corner_width`` seconds, stays at V, and falls back to 0 over the last
+``corner_width`` seconds. The blend (``corner_shape``) is
+
+* ``"cosine"`` (default): v = V (1 - cos(pi tau / tb)) / 2, so position,
+  velocity and acceleration are continuous ("smooth corners appropriate to the
+  low-pass behavior of the robotic end effector", Sec. II-B);
+* ``"parabolic"``: constant acceleration V / tb (LSPB), acceleration piecewise
+  constant.
+
+Either blend covers V tb / 2 of distance, so the cruise phase and the timing are
+the same for both. With the paper's
 defaults the jaw is at rest at 0 until t = 0, reaches the hold at t = 1 s,
 holds on [1, 9] s where the tissue force is half the peak (46.21 mm for liver),
 returns to 0 at t = 10 s and rests there until t_f = 20 s.
@@ -16,9 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graspsim.errors import ConfigError, require_nonnegative, require_positive
+from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 from graspsim.params import TissueParams
 from graspsim.tissue import steady_input, steady_position
+
+
+CORNER_SHAPES = ("cosine", "parabolic")
 
 
 @dataclass(frozen=True)
@@ -37,6 +49,8 @@ class ReferenceSpec:
     """Time the jaw is back at 0, in [s]."""
     corner_width: float = 0.3
     """Blend time of each smooth corner, in [s]; at most half a ramp's duration."""
+    corner_shape: str = "cosine"
+    """``"cosine"`` (continuous acceleration) or ``"parabolic"`` (constant-acceleration blends)."""
     t_final: float = 20.0
     """End of the run and of the cost integral, t_f in [s] (Sec. V)."""
 
@@ -44,6 +58,7 @@ class ReferenceSpec:
         f = self.hold_force_fraction
         if not isinstance(f, (int, float)) or not (0.0 < f < 1.0):
             raise ConfigError("reference.hold_force_fraction", f, "allowed: a number in (0, 1)")
+        require_choice("reference.corner_shape", self.corner_shape, CORNER_SHAPES)
         require_nonnegative("reference.ramp_up_start", self.ramp_up_start)
         require_positive("reference.corner_width", self.corner_width)
         require_positive("reference.t_final", self.t_final)
@@ -59,6 +74,16 @@ class ReferenceSpec:
                 self.corner_width,
                 f"allowed: a width in (0, {shortest / 2:g}] s, half the shortest ramp",
             )
+
+
+def _blend(tau, V, tb, cosine):
+    """Distance, velocity and acceleration tau seconds into a blend from rest to V over tb."""
+    if cosine:
+        w = np.pi / tb
+        return (0.5 * V * (tau - np.sin(w * tau) / w), 0.5 * V * (1.0 - np.cos(w * tau)),
+                0.5 * V * w * np.sin(w * tau))
+    A = V / tb
+    return 0.5 * A * tau**2, A * tau, np.full_like(tau, A)
 
 
 @dataclass(frozen=True)
@@ -85,23 +110,23 @@ class Reference:
         vel = np.zeros_like(t)
         acc = np.zeros_like(t)
         tb = self.spec.corner_width
+        cosine = self.spec.corner_shape == "cosine"
         for t0, t1, rise in self._ramps():
             T = t1 - t0
             V = rise / (T - tb)
-            A = V / tb
             tau = t - t0
             blend_in = (tau > 0) & (tau < tb)
             cruise = (tau >= tb) & (tau <= T - tb)
             blend_out = (tau > T - tb) & (tau < T)
             done = tau >= T
-            rest = T - tau
+            rest = T - tau  # time to the end of the ramp: the out-blend mirrors the in-blend
+            s_in, v_in, a_in = _blend(np.where(blend_in, tau, 0.0), V, tb, cosine)
+            s_out, v_out, a_out = _blend(np.where(blend_out, rest, 0.0), V, tb, cosine)
             pos += np.select(
-                [blend_in, cruise, blend_out, done],
-                [0.5 * A * tau**2, V * (tau - 0.5 * tb), rise - 0.5 * A * rest**2, rise],
-                0.0,
+                [blend_in, cruise, blend_out, done], [s_in, V * (tau - 0.5 * tb), rise - s_out, rise], 0.0
             )
-            vel += np.select([blend_in, cruise, blend_out], [A * tau, V, A * rest], 0.0)
-            acc += np.select([blend_in, blend_out], [A, -A], 0.0)
+            vel += np.select([blend_in, cruise, blend_out], [v_in, V, v_out], 0.0)
+            acc += np.select([blend_in, blend_out], [a_in, -a_out], 0.0)
         return pos, vel, acc
 
     def position(self, t) -> np.ndarray:
