@@ -13,7 +13,12 @@ The solver is built once per structure and each solve is warm-started from the
 previous solution shifted by t_a (primal and dual). Every solve is recorded
 (``info()["solves"]``: time, wall time, iterations, status).
 
-State estimate at re-plan (``estimator``):
+State estimate at re-plan (``estimator``; the paper: "acquired by either
+measurements or calculations"). The default is the EKF: re-planning from the raw
+noisy measurement makes each plan chase the noise in its initial state, and its
+5 %-output-noise cost comes out 50-80x the paper's (4.7e-2 against 6.2e-4), while
+with the EKF MPC's costs fall within 0.4-0.9x of the paper's and its ranking
+against the other controllers matches the paper's in all four conditions:
 
 * ``"measurement"``: the measured (position, velocity) y_k (needs the
   ``position_velocity`` measurement convention);
@@ -69,7 +74,7 @@ class MPC(Controller):
         control_interval: float = 0.01,
         input_limit: float | None = None,
         terminal_weights: tuple[float, float] = (0.0, 0.0),
-        estimator: str = "measurement",
+        estimator: str = "ekf",
         ekf: EKFSettings = EKFSettings(),
         warm_start: str = "primal_dual",
         degree: int = 3,

@@ -10,6 +10,9 @@ The loops release the GIL (``nogil``), so runs in threads run in parallel.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 from numba import njit
 
@@ -18,6 +21,29 @@ from graspsim.plants.ode import ode_sample_step
 
 OK = -1
 """Status of a segment that ran to its end."""
+
+
+def _drop_stale_cache() -> None:
+    """numba's cache checks only this file's timestamp, not the laws and plants compiled into the
+    loop: drop the cached loop when any of their sources changed since it was built."""
+    here = Path(__file__).resolve()
+    deps = [here, *(here.parent / p for p in ("tissue.py", "plants/ode.py")),
+            here.parents[1] / "controllers" / "laws.py", here.parents[1] / "controllers" / "estimators.py"]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in deps if p.exists())).hexdigest()
+    cache = here.parent / "__pycache__"
+    stamp = cache / "fastloop.deps"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for f in cache.glob("fastloop.*.nb[ic]"):
+            f.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba then falls back to compiling in memory
+        pass
+
+
+_drop_stale_cache()
 
 
 def _make_segment(sample_step):

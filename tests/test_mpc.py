@@ -136,7 +136,8 @@ def test_options_are_validated():
         make("mpc", prediction_horizon=1.0, control_interval=0.003)
     sc = Scenario(reference_spec=SHORT, conventions=Conventions(sample_period=1e-3, measurement="position"))
     with pytest.raises(ConfigError, match="estimator"):
-        make("mpc").reset(sc)
+        make("mpc", estimator="measurement").reset(sc)
+    make("mpc").reset(sc)  # the default EKF needs the position only
 
 
 def test_paper_noise_free_open_loop_beats_mpc():
