@@ -61,11 +61,36 @@ def _controller_factor(spec: "ControllerSpec") -> float:
     return f
 
 
+_SOURCE_DIGEST: str | None = None
+
+
 def code_version() -> str:
-    """The version string that enters every run key."""
+    """The version string that enters every run key: the package version and a digest of the
+    source that computes a run (graspsim's core and plants, the controllers, the MJCF model).
+
+    Results of edited code therefore never mix with older ones: a changed source is
+    another configuration (a new ``--out`` folder is needed).
+    """
+    global _SOURCE_DIGEST
     from graspsim import __version__
 
-    return f"graspsim {__version__}"
+    if _SOURCE_DIGEST is None:
+        import hashlib
+        from pathlib import Path
+
+        import controllers
+        import graspsim
+
+        root = Path(graspsim.__file__).resolve().parent
+        files = sorted(root.glob("*.py")) + sorted((root / "plants").glob("*.py"))
+        files += sorted(Path(controllers.__file__).resolve().parent.glob("*.py"))
+        files += sorted(root.glob("mjcf/*.xml")) + sorted(root.parent.glob("mjcf/*.xml"))
+        h = hashlib.sha256()
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        _SOURCE_DIGEST = h.hexdigest()[:12]
+    return f"graspsim {__version__} src {_SOURCE_DIGEST}"
 
 
 @dataclass(frozen=True)
@@ -207,12 +232,23 @@ class SweepPlan:
         return max(1, int(TARGET_TASK_S / max(per_run, 1e-6)))
 
     def tasks(self, done: set[str] | frozenset = frozenset()) -> list[Task]:
-        """Tasks for the runs not in ``done``; the costliest controllers first (load balance)."""
+        """Tasks for the runs not in ``done``; the costliest controllers first (load balance).
+
+        If ``done`` is a mutable set, the planned keys are added to it, so that plans
+        sharing runs (same configuration) can be planned one after another without
+        running anything twice.
+        """
         out: list[Task] = []
         for spec in sorted(self.controllers, key=_controller_factor, reverse=True):
             size = self.chunk_size(spec)
             for cell in self.cells:
-                todo = [(s, self.key(spec, cell, s)) for s in self.seeds if self.key(spec, cell, s) not in done]
+                todo = []
+                for s in self.seeds:
+                    k = self.key(spec, cell, s)
+                    if k not in done:
+                        todo.append((s, k))
+                        if isinstance(done, set):
+                            done.add(k)
                 for i in range(0, len(todo), size):
                     part = todo[i : i + size]
                     out.append(
@@ -418,25 +454,30 @@ class SweepReport:
 
 
 def execute(
-    plan: SweepPlan,
+    plans: SweepPlan | Sequence[SweepPlan],
     store: ResultStore,
     executor=None,
     *,
     progress: bool = True,
     description: str = "runs",
 ) -> SweepReport:
-    """Run the plan's runs that are not in ``store``; commit each task's rows as it finishes."""
+    """Run the runs of ``plans`` that are not in ``store``; commit each task's rows as it finishes.
+
+    Several plans run as one task graph (runs they share run once).
+    """
     t0 = time.perf_counter()
+    plans = [plans] if isinstance(plans, SweepPlan) else list(plans)
     executor = executor or LocalExecutor(1)
     done = store.done_keys()
-    tasks = plan.tasks(done)
+    n_total = len({k for p in plans for k in p.keys()})
+    n_before = len(done & {k for p in plans for k in p.keys()})
+    tasks = [t for p in plans for t in p.tasks(done)]
     n_todo = sum(len(t.seeds) for t in tasks)
-    n_before = plan.n_runs - n_todo
     bar = None
     if progress and n_todo:
         from tqdm import tqdm
 
-        bar = tqdm(total=plan.n_runs, initial=n_before, desc=description, unit="run", file=sys.stderr,
+        bar = tqdm(total=n_total, initial=n_before, desc=description, unit="run", file=sys.stderr,
                    mininterval=0.5, dynamic_ncols=True)
     try:
         for records in executor.imap_unordered(run_task, tasks):
@@ -446,7 +487,7 @@ def execute(
     finally:
         if bar is not None:
             bar.close()
-    return SweepReport(plan.n_runs, n_before, n_todo, time.perf_counter() - t0, executor.describe())
+    return SweepReport(n_total, n_before, n_todo, time.perf_counter() - t0, executor.describe())
 
 
 TIMING_FIELDS = ("wall_time_s", "solve_median_s", "solve_max_s")

@@ -1,0 +1,128 @@
+"""``graspsim mpc-study``: MPC's J against t_p and t_a under noise, solve time as the price (Sec. V-E)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from graspsim.commands.common import add_scenario_options, atomic_dir, positive_int, write_json
+from graspsim.commands.map import add_sweep_options, check_backend, executor_from_args, open_sweep
+
+
+def add_parser(sub):
+    p = sub.add_parser("mpc-study", aliases=["mpc_study"],
+                       help="MPC cost against prediction and applied horizons, with solve times (Sec. V-E)")
+    p.add_argument("--prediction-horizons", default="0.5,1,2", help="t_p values in s (default 0.5,1,2)")
+    p.add_argument("--applied-horizons", default="0.1,0.5,1", help="t_a values in s, each <= t_p (default 0.1,0.5,1)")
+    p.add_argument("--conditions", default="none,input,both",
+                   help="noise conditions: none, input, output, both (5 %%, as in Sec. V; default none,input,both)")
+    p.add_argument("--reference", default="olopt", help="controller drawn as the reference ('' for none)")
+    p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd) of one seed per (t_p, t_a, condition)")
+    p.add_argument("--rerun-stride", type=positive_int, default=10, help="log every N-th sample (default 10)")
+    add_sweep_options(p, default_out="out/mpc_study", default_seeds=3)
+    add_scenario_options(p)
+    return p
+
+
+def _floats(text: str, field: str) -> tuple[float, ...]:
+    from graspsim.errors import ConfigError
+
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(field, text, "allowed: a comma-separated list of times in s") from None
+    if not vals or any(not (v > 0) for v in vals):
+        raise ConfigError(field, text, "allowed: times in s, each > 0")
+    return vals
+
+
+def main(args) -> int:
+    from controllers import available
+
+    from graspsim.commands.common import scenario_from_args
+    from graspsim.errors import ConfigError
+    from graspsim.experiments import mpc_study, reproduce
+    from graspsim.experiments.outputs import versions
+    from graspsim.experiments.store import write_csv
+    from graspsim.experiments.sweep import SweepPlan, check_controllers, execute, table
+    from graspsim.viz import figures
+
+    t_start = time.perf_counter()
+    have = available()
+    if "mpc" not in have:
+        raise ConfigError("mpc-study", "mpc", "allowed: only with the 'mpc' controller, which is not available "
+                          f"(available: {', '.join(have)})")
+    if args.controllers is not None:
+        raise ConfigError("--controllers", args.controllers, "allowed: not with mpc-study (it sweeps MPC's horizons)")
+    tps = _floats(args.prediction_horizons, "--prediction-horizons")
+    tas = _floats(args.applied_horizons, "--applied-horizons")
+    conds = [c.strip() for c in args.conditions.split(",") if c.strip()]
+    for c in conds:
+        if c not in reproduce.CONDITIONS:
+            raise ConfigError("--conditions", c, "allowed: " + ", ".join(reproduce.CONDITIONS))
+    reference = args.reference or None
+    specs, pairs = mpc_study.specs(tps, tas, reference=reference)
+    if not pairs:
+        raise ConfigError("--applied-horizons", args.applied_horizons, "allowed: at least one t_a <= some t_p")
+    check_controllers(specs, "--reference")
+    for s in specs:  # options checked by MPC itself (e.g. t_a a multiple of its control interval)
+        s.make()
+    scenario = scenario_from_args(args)
+    cells = {c: reproduce.CONDITIONS[c] for c in conds}
+    plan = SweepPlan(controllers=tuple(specs), scenario=scenario, cells=tuple(cells.values()),
+                     seeds=tuple(range(args.seeds)), backend=check_backend(args.backend),
+                     seeds_per_task=args.seeds_per_task)
+    config = {"command": "mpc-study", **plan.config()}
+    store = open_sweep(args, config)
+    executor = executor_from_args(args)
+    try:
+        report = execute(plan, store, executor, progress=not args.no_progress, description="mpc-study")
+        rows = table(plan, store)
+    finally:
+        executor.close()
+        store.close()
+    result = {conv: mpc_study.summarize(rows, pairs, cells, convention=conv, reference=reference)
+              for conv in ("measured", "true")}
+
+    if args.rerun is not None:
+        from graspsim.viz import recording
+
+        print("re-running seed 0 of each (t_p, t_a) for the recording", file=sys.stderr)
+        with recording.Recorder(args.rerun) as rec:
+            reproduce.traces(specs, scenario, backend=args.backend, seed=0, conditions=conds,
+                             on_rollout=lambda c, n, r: rec.log_rollout(c, n, r, stride=args.rerun_stride))
+
+    with atomic_dir(args.out) as tmp:
+        write_csv(tmp / "results.csv", rows)
+        write_json(tmp / "results.json", {
+            "command": "mpc-study", "config": config, "conventions": scenario.as_dict()["conventions"],
+            "seeds": list(plan.seeds), "versions": versions(), "conditions": cells,
+            "solve_time": "median over runs of each run's median per-solve wall time (MPC info()['solves'])",
+            **result,
+            "sweep": {"n_runs": report.n_runs, "resumed_from": report.n_done_before,
+                      "wall_time_s": report.wall_time_s, **report.executor},
+        })
+        for conv in ("measured", "true"):
+            figures.figure_mpc_study(result[conv]["points"], tmp / f"mpc_study_{conv}.png",
+                                     reference_costs=result[conv]["reference"])
+    res = result["measured"]
+    print("MPC study, J (state term on the measured output), mean over seeds; solve time median per solve")
+    print(f"{'condition':<9} {'t_p [s]':>7} {'t_a [s]':>7} {'mean J':>10} {'solve [ms]':>10} {'solves/run':>10}")
+    for p in res["points"]:
+        st = f"{p['solve_median_s'] * 1e3:.2f}" if p["solve_median_s"] is not None else "-"
+        ns = f"{p['solves_per_run']:.0f}" if p["solves_per_run"] is not None else "-"
+        print(f"{p['condition']:<9} {p['prediction_horizon']:>7g} {p['applied_horizon']:>7g} "
+              f"{p['mean']:>10.3e} {st:>10} {ns:>10}")
+    for cond, ref in res["reference"].items():
+        print(f"reference {cond}: " + ", ".join(f"{k} {v:.3e}" for k, v in ref.items()))
+    for name, cl in res["claims"].items():
+        verdict = {True: "holds", False: "does not hold", None: "not evaluated"}[cl["holds"]]
+        print(f"claim {name}: {verdict}")
+        for c in cl.get("evidence", []) if name == "smaller_ta_resists_noise" else []:
+            print(f"  {c['condition']}, t_p {c['prediction_horizon']:g} s: J at t_a = "
+                  + ", ".join(f"{a:g} s {m:.3e}" for a, m in zip(c["applied_horizons"], c["means"]))
+                  + f" -> smallest t_a {'better' if c['smallest_ta_better'] else 'worse'} (p = {c['p_value']:.3g})")
+    print(f"wrote {args.out}/ results.csv, results.json, mpc_study_*.png"
+          + (f"; recording {args.rerun}" if args.rerun else "") + f" ({time.perf_counter() - t_start:.0f} s)")
+    return 0

@@ -1,0 +1,90 @@
+"""Statistics of the map: intervals, win fractions, the paired test, the claims, level parsing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graspsim.errors import ConfigError
+from graspsim.experiments import noisemap, stats
+
+
+def test_t_interval_against_hand_computation():
+    # [1, 2, 3]: mean 2, s = 1. For 2 degrees of freedom the t quantile is closed-form,
+    # t_p = (2p - 1) sqrt(2 / (4 p (1 - p))), = 4.3027 at p = 0.975; half width t / sqrt(3).
+    p = 0.975
+    t975 = (2 * p - 1) * math.sqrt(2 / (4 * p * (1 - p)))
+    iv = stats.mean_interval([1.0, 2.0, 3.0])
+    assert iv.mean == 2.0
+    assert iv.half_width == pytest.approx(t975 / math.sqrt(3), rel=1e-12)  # scipy's quantile to round-off
+    one = stats.mean_interval([5.0])
+    assert one.mean == 5.0 and math.isnan(one.low) and one.n == 1
+    div = stats.mean_interval([1.0, math.inf])
+    assert div.mean == math.inf and div.n_inf == 1  # a diverged seed is reported, never averaged away
+
+
+def test_wilcoxon_exact_p_and_inf():
+    # 10 distinct positive differences: exact two-sided p = 2 / 2^10
+    a = np.arange(10.0)
+    b = a + np.arange(1.0, 11.0)
+    t = stats.paired_test(a, b)
+    assert t.p_value == pytest.approx(2 / 1024, rel=1e-12) and t.significant
+    # A diverged runner-up counts as the largest difference, not a NaN.
+    b2 = b.copy()
+    b2[0] = math.inf
+    assert stats.paired_test(a, b2).p_value == pytest.approx(2 / 1024, rel=1e-12)
+    # 5 seeds can never be significant at 0.05 (min p = 2/32)
+    assert not stats.paired_test(a[:5], b[:5]).significant
+
+
+def test_win_fractions_share_ties():
+    w = stats.win_fractions({"a": [1, 3, 2], "b": [2, 1, 2]})
+    assert w == {"a": 0.5, "b": 0.5}
+
+
+def test_parse_levels():
+    assert noisemap.parse_levels("0:10:11", "--input-noise") == tuple(float(i) for i in range(11))
+    assert noisemap.parse_levels("0,2.5,5", "x") == (0.0, 2.5, 5.0)
+    assert noisemap.parse_levels("0:1:4", "x") == (0.0, round(1 / 3, 9), round(2 / 3, 9), 1.0)
+    for bad in ("0:10", "10:0:3", "a", "-1,2", "0:10:0"):
+        with pytest.raises(ConfigError):
+            noisemap.parse_levels(bad, "--input-noise")
+
+
+def _rows(winner_of, inputs, outputs, seeds=8, names=("pid", "fldb", "olopt", "mpc")):
+    """Synthetic rows: in each cell the chosen controller has J = 1 + small seed jitter, the others 2 + jitter."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in inputs:
+        for o in outputs:
+            w = winner_of(i, o)
+            for s in range(seeds):
+                for n in names:
+                    j = (1.0 if n == w else 2.0) + 0.01 * rng.random()
+                    rows.append({"controller": n, "input_noise": i, "output_noise": o, "seed": s,
+                                 "J_measured": j, "status": "ok"})
+    return rows
+
+
+def test_claims_hold_on_a_paper_like_map_and_fail_on_another():
+    ins, outs = (0.0, 5.0, 10.0), (0.0, 5.0, 10.0)
+    names = ("pid", "fldb", "olopt", "mpc")
+
+    def paper_like(i, o):
+        return "olopt" if i == 0 else ("fldb" if (i == 10 and o == 0) else "mpc")
+
+    cells = noisemap.summarize(_rows(paper_like, ins, outs), names, noisemap.cells_of(ins, outs))
+    assert all(c["significant"] for c in cells)  # 8 seeds, winner always better: p = 2/256
+    assert cells[0]["win_probability"]["olopt"] == 1.0
+    claims = noisemap.paper_claims(cells, names)
+    assert all(c["holds"] for c in claims.values()), claims
+
+    cells = noisemap.summarize(_rows(lambda i, o: "pid", ins, outs), names, noisemap.cells_of(ins, outs))
+    claims = noisemap.paper_claims(cells, names)
+    assert not any(c["holds"] for c in claims.values())
+    # without MPC in the sweep its claims are not evaluated (None), not failed
+    sub = noisemap.summarize(_rows(lambda i, o: "pid", ins, outs, names=("pid", "fldb")), ("pid", "fldb"),
+                             noisemap.cells_of(ins, outs))
+    assert noisemap.paper_claims(sub, ("pid", "fldb"))["mpc_best_over_widest_range"]["holds"] is None
