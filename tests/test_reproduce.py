@@ -95,3 +95,38 @@ def test_reproduce_command_end_to_end(tmp_path):
     assert res2.returncode == 0, res2.stderr
     assert json.loads((out / "results.json").read_text())["sweep"]["resumed_from"] == info["sweep"]["n_runs"]
     assert (out / "results.csv").read_text().splitlines() == lines
+
+
+def test_mpc_study_command(tmp_path):
+    """Two (t_p, t_a) pairs on a 2-s grasp at 1 ms: the table, solve times from MPC's info, the claims."""
+    from controllers import available
+
+    if "mpc" not in available():
+        pytest.skip("the mpc controller is not available")
+    out = tmp_path / "mpc"
+    cmd = [sys.executable, "-m", "graspsim", "mpc-study", "--prediction-horizons", "0.5", "--applied-horizons",
+           "0.1,0.5", "--conditions", "none,input", "--seeds", "2", "--reference", "", "--workers", "1",
+           "--out", str(out), "--no-progress", *SHORT]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    info = json.loads((out / "results.json").read_text())
+    pts = info["measured"]["points"]
+    assert {(p["condition"], p["applied_horizon"]) for p in pts} == {("none", 0.1), ("none", 0.5),
+                                                                     ("input", 0.1), ("input", 0.5)}
+    by = {(p["condition"], p["applied_horizon"]): p for p in pts}
+    # 2 s / t_a re-plans per run, each timed by MPC itself
+    assert by[("none", 0.1)]["solves_per_run"] == 20 and by[("none", 0.5)]["solves_per_run"] == 4
+    assert all(p["solve_median_s"] > 0 for p in pts)
+    assert (out / "mpc_study_measured.png").is_file()
+    assert info["measured"]["claims"]["smaller_ta_resists_noise"]["holds"] in (True, False)
+
+
+@pytest.mark.slow
+def test_reproduce_defaults_rank_as_the_paper(tmp_path):
+    """The main command on its defaults (~1 min on 2 cores): the ranking in every condition is the paper's."""
+    out = tmp_path / "rep"
+    res = subprocess.run([sys.executable, "-m", "graspsim", "reproduce", "--out", str(out), "--no-progress"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr
+    table = json.loads((out / "results.json").read_text())["table"]["measured"]
+    assert {c: table[c]["ranking_matches"] for c in table} == {c: True for c in reproduce.CONDITIONS}

@@ -91,9 +91,18 @@ def summarize(rows: Sequence[dict], controllers: Sequence[str], cells: Sequence[
     return out
 
 
-def _centroid(cells: list[dict], name: str) -> float | None:
-    xs = [c["input_noise"] for c in cells if c["winner"] == name]
-    return float(np.mean(xs)) if xs else None
+def _mean_angle(cells: list[dict], name: str, in_max: float, out_max: float) -> float | None:
+    """Mean direction, in degrees, of the cells ``name`` wins: atan2(output / max output, input / max input).
+
+    0 degrees is the input-noise axis (no output noise), 90 the output-noise axis
+    (no input noise); the noise-free origin has no direction and is left out.
+    """
+    angles = [
+        math.degrees(math.atan2(c["output_noise"] / (out_max or 1.0), c["input_noise"] / (in_max or 1.0)))
+        for c in cells
+        if c["winner"] == name and (c["input_noise"], c["output_noise"]) != (0.0, 0.0)
+    ]
+    return float(np.mean(angles)) if angles else None
 
 
 def paper_claims(cells: list[dict], controllers: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -141,16 +150,18 @@ def paper_claims(cells: list[dict], controllers: Sequence[str]) -> dict[str, dic
     }
 
     why = need(OPEN_LOOP, FEEDBACK_LINEARIZATION, MPC)
-    cen = {n: _centroid(cells, n) for n in (OPEN_LOOP, MPC, FEEDBACK_LINEARIZATION)}
+    ang = {n: _mean_angle(cells, n, ins[-1], outs[-1]) for n in (OPEN_LOOP, MPC, FEEDBACK_LINEARIZATION)}
     between = None
     if not why:
-        a, m, b = cen[OPEN_LOOP], cen[MPC], cen[FEEDBACK_LINEARIZATION]
+        a, m, b = ang[OPEN_LOOP], ang[MPC], ang[FEEDBACK_LINEARIZATION]
         between = bool(a is not None and m is not None and b is not None and min(a, b) < m < max(a, b))
     claims["mpc_in_between"] = {
-        "definition": "the mean input noise of the cells MPC wins lies strictly between that of the cells "
-                      "olopt wins and that of the cells fldb wins",
+        "definition": "in the (input, output) noise plane, axes scaled to the grid's maxima, the mean "
+                      "direction atan2(output, input) of the cells MPC wins lies strictly between that of "
+                      "the cells olopt wins (near the output axis, 90 deg) and that of the cells fldb wins "
+                      "(near the input axis, 0 deg); the noise-free cell has no direction and is left out",
         "holds": between,
-        "evidence": {"mean_input_noise_of_won_cells": cen},
+        "evidence": {"mean_direction_deg_of_won_cells": ang},
         **({"note": why} if why else {}),
     }
 
