@@ -33,7 +33,7 @@ N_STATE = 5
 """Length of the filter state: x1, x2, P11, P12, P22."""
 
 
-@register_jitable
+@register_jitable(inline="always")
 def ekf_correct(params, state, y1):
     """Measurement update with the position ``y1`` [m], in place; returns nothing."""
     r = params[6]
@@ -49,7 +49,7 @@ def ekf_correct(params, state, y1):
     state[4] = p22 - k2 * p12
 
 
-@register_jitable
+@register_jitable(inline="always")
 def ekf_predict(params, state, u):
     """Time update over one sample under the held force ``u`` [N], in place."""
     m, d, alpha, beta, dt, qw, umax = params[0], params[1], params[2], params[3], params[4], params[5], params[7]

@@ -23,13 +23,13 @@ TABLE_EKF = 3
 """u_k = table[k, 0] while an EKF (:mod:`controllers.estimators`) tracks the state: MPC with estimator="ekf"."""
 
 
-@register_jitable
+@register_jitable(inline="always")
 def table_law(params, state, row, y1, y2):
     """The planned force of this sample, in [N]."""
     return row[0]
 
 
-@register_jitable
+@register_jitable(inline="always")
 def pid_law(params, state, row, y1, y2):
     """PID on the position error; see :mod:`controllers.pid` for params and state layout.
 
@@ -58,7 +58,7 @@ def pid_law(params, state, row, y1, y2):
     return u_unsat
 
 
-@register_jitable
+@register_jitable(inline="always")
 def fldb_law(params, state, row, y1, y2):
     """Eq. 8: u = m (a1 x1 + a2 x2 + a3 r) + d x2 + alpha exp(beta x1) - alpha.
 
@@ -70,7 +70,7 @@ def fldb_law(params, state, row, y1, y2):
     return inverse_dynamics(y1, y2, v, m, d, alpha, beta)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def table_ekf_law(params, state, row, y1, y2):
     """The planned force, with the EKF corrected by y1 and predicted under that force.
 
@@ -82,7 +82,7 @@ def table_ekf_law(params, state, row, y1, y2):
     return u
 
 
-@register_jitable
+@register_jitable(inline="always")
 def evaluate(kind, params, state, row, y1, y2):
     """Dispatch on ``kind`` (one of TABLE, PID, FLDB)."""
     if kind == TABLE:

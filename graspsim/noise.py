@@ -53,19 +53,21 @@ def validate_seed(seed: object) -> int:
     return int(seed)
 
 
-def standard_normals(seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(input (n,), output (n, 2)) standard normal draws from independent children of ``seed``."""
+def draw_noise(spec: NoiseSpec, n: int, *, seed: int, tissue: TissueParams) -> NoiseDraw:
+    """Noise for ``n`` sample periods at the levels of ``spec``, reproducible from ``seed``.
+
+    A stream at level 0 is all zeros and is not drawn (the streams are independent
+    children of the seed, so skipping one changes no other).
+    """
     seed = validate_seed(seed)
     input_ss, output_ss = np.random.SeedSequence(seed).spawn(2)
-    z_in = np.random.default_rng(input_ss).standard_normal(n)
-    z_out = np.random.default_rng(output_ss).standard_normal((n, 2))
-    return z_in, z_out
-
-
-def draw_noise(spec: NoiseSpec, n: int, *, seed: int, tissue: TissueParams) -> NoiseDraw:
-    """Noise for ``n`` sample periods at the levels of ``spec``, reproducible from ``seed``."""
-    z_in, z_out = standard_normals(seed, n)
     s_in = spec.input_pct / 100.0 * tissue.peak_force
     s_p = spec.output_pct / 100.0 * tissue.max_position
     s_v = spec.output_pct / 100.0 * tissue.max_velocity
-    return NoiseDraw(input=s_in * z_in, position=s_p * z_out[:, 0], velocity=s_v * z_out[:, 1])
+    w = s_in * np.random.default_rng(input_ss).standard_normal(n) if s_in > 0 else np.zeros(n)
+    if s_p > 0 or s_v > 0:
+        z_out = np.random.default_rng(output_ss).standard_normal((n, 2))
+        vp, vv = s_p * z_out[:, 0], s_v * z_out[:, 1]
+    else:
+        vp, vv = np.zeros(n), np.zeros(n)
+    return NoiseDraw(input=w, position=vp, velocity=vv)

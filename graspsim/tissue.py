@@ -23,25 +23,25 @@ from numba.extending import register_jitable
 from graspsim.params import TissueParams
 
 
-@register_jitable
+@register_jitable(inline="always")
 def tissue_force(p, alpha, beta):
     """Static tissue force alpha (exp(beta p) - 1) in [N] at position ``p`` [m] (Eq. 1)."""
     return alpha * (np.exp(beta * p) - 1.0)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def tissue_stiffness(p, alpha, beta):
     """d(tissue_force)/dp = alpha beta exp(beta p) in [N/m]."""
     return alpha * beta * np.exp(beta * p)
 
 
-@register_jitable
+@register_jitable(inline="always")
 def acceleration(x1, x2, u, mass, damping, alpha, beta):
     """Second row of f(x) + g(x) u, Eq. 3: x2' in [m/s^2] for force ``u`` [N]."""
     return (u - damping * x2 - tissue_force(x1, alpha, beta)) / mass
 
 
-@register_jitable
+@register_jitable(inline="always")
 def steady_input(p, alpha, beta):
     """u_r of Eq. 5: the force that holds the jaw still at ``p`` [m], in [N]."""
     return tissue_force(p, alpha, beta)
@@ -52,7 +52,7 @@ def steady_position(u, alpha, beta):
     return np.log1p(np.asarray(u) / alpha) / beta
 
 
-@register_jitable
+@register_jitable(inline="always")
 def inverse_dynamics(x1, x2, a, mass, damping, alpha, beta):
     """Force [N] that gives acceleration ``a`` at state (x1, x2): Eq. 1 solved for u."""
     return mass * a + damping * x2 + tissue_force(x1, alpha, beta)

@@ -154,7 +154,7 @@ _mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
 _mj_step.restype = None
 
 
-@register_jitable
+@register_jitable(inline="always")
 def mujoco_sample_step(plant, force, x):
     """Set the motor command, take ``substeps`` mj_step calls, read the state into ``x``.
 

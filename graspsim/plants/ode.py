@@ -9,7 +9,7 @@ from graspsim.plants.base import PlantBackend
 from graspsim.tissue import acceleration
 
 
-@register_jitable
+@register_jitable(inline="always")
 def rk4_step(x1, x2, u, h, m, d, alpha, beta):
     """One classical Runge-Kutta step of length ``h`` [s] of Eq. 3 under a held force ``u`` [N]."""
     k1x = x2
@@ -25,7 +25,7 @@ def rk4_step(x1, x2, u, h, m, d, alpha, beta):
     return x1n, x2n
 
 
-@register_jitable
+@register_jitable(inline="always")
 def ode_sample_step(plant, force, x):
     """Advance ``x`` (2,) in place over one sample period; return the applied force.
 
