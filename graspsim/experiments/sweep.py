@@ -82,7 +82,9 @@ def code_version() -> str:
         import graspsim
 
         root = Path(graspsim.__file__).resolve().parent
-        files = sorted(root.glob("*.py")) + sorted((root / "plants").glob("*.py"))
+        not_numbers = {"cli.py", "bench.py", "__main__.py"}  # do not change a run's numbers
+        files = [f for f in sorted(root.glob("*.py")) if f.name not in not_numbers]
+        files += sorted((root / "plants").glob("*.py"))
         files += sorted(Path(controllers.__file__).resolve().parent.glob("*.py"))
         files += sorted(root.glob("mjcf/*.xml")) + sorted(root.parent.glob("mjcf/*.xml"))
         h = hashlib.sha256()
