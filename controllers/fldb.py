@@ -76,7 +76,7 @@ class FLDB(Controller):
                 'allowed: "position_velocity" for FLDB (Eq. 8 feeds back the measured velocity x2)',
             )
         n = scenario.n_samples
-        self._table = np.ascontiguousarray(scenario.reference_samples()[0][:n, None])
+        self._table = np.ascontiguousarray(scenario.reference_samples().x1r[:n, None])
         m, d, alpha, beta, _ = scenario.tissue.as_array()
         self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
         self._state = np.zeros(1)

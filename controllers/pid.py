@@ -152,8 +152,8 @@ class PID(Controller):
             )
         dt = conv.sample_period
         n = scenario.n_samples
-        x1r, x2r, _ = scenario.reference_samples()
-        self._table = np.ascontiguousarray(np.stack([x1r[:n], x2r[:n]], axis=1))
+        ref = scenario.reference_samples()
+        self._table = np.ascontiguousarray(ref.x_ref[:n])
         tau = self.filter_time_constant
         fa = math.exp(-dt / tau) if tau > 0.0 else 0.0
         self._params = np.array(

@@ -111,7 +111,7 @@ class Scenario:
         return k
 
     def reference_samples(self):
-        """(x1r, x2r, x1r'') at every sample time t_k, k = 0..N, each (N+1,), cached, read-only."""
+        """The reference at every sample time t_k, k = 0..N (:class:`ReferenceSamples`), cached."""
         return sampled_reference(self.reference_spec, self.tissue, self.n_samples, self.conventions.sample_period)
 
     def with_noise(self, input_pct: float, output_pct: float, seed: int | None = None) -> "Scenario":

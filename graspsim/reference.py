@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -142,15 +143,33 @@ class Reference:
         return steady_input(self.position(t), self.tissue.alpha, self.tissue.beta)
 
 
+class ReferenceSamples(NamedTuple):
+    """The reference at every sample time t_k = k dt, k = 0..N; read-only arrays."""
+
+    x1r: np.ndarray
+    """(N+1,) position in [m]."""
+    x2r: np.ndarray
+    """(N+1,) velocity in [m/s]."""
+    acceleration: np.ndarray
+    """(N+1,) acceleration in [m/s^2]."""
+    x_ref: np.ndarray
+    """(N+1, 2) (x1r, x2r) stacked."""
+    u_ref: np.ndarray
+    """(N+1,) u_r of Eq. 5 in [N]."""
+
+
 @functools.lru_cache(maxsize=16)
-def sampled_reference(spec: ReferenceSpec, tissue: TissueParams, n: int, sample_period: float):
-    """(x1r, x2r, x1r'') at t_k = k sample_period, k = 0..n, each (n+1,), cached and read-only.
+def sampled_reference(spec: ReferenceSpec, tissue: TissueParams, n: int, sample_period: float) -> ReferenceSamples:
+    """The reference at t_k = k sample_period, k = 0..n, cached and read-only.
 
     Every run of a sweep shares one scenario's reference; computing it once per
     process keeps it out of the per-run cost.
     """
     t = np.arange(n + 1) * sample_period
-    arrays = Reference(spec, tissue).evaluate(t)
+    x1r, x2r, acc = Reference(spec, tissue).evaluate(t)
+    x_ref = np.stack([x1r, x2r], axis=1)
+    u_ref = steady_input(x1r, tissue.alpha, tissue.beta)
+    arrays = ReferenceSamples(x1r, x2r, acc, x_ref, u_ref)
     for a in arrays:
         a.flags.writeable = False
     return arrays

@@ -28,7 +28,6 @@ from graspsim.fastloop import OK
 from graspsim.noise import NoiseDraw, draw_noise
 from graspsim.plants import PlantBackend, make_plant
 from graspsim.presets import Scenario
-from graspsim.tissue import steady_input
 
 
 @dataclass(frozen=True)
@@ -91,7 +90,8 @@ def run(
     n = scenario.n_samples
     dt = scenario.conventions.sample_period
     t = np.arange(n + 1) * dt
-    x1r, x2r, _ = scenario.reference_samples()
+    ref = scenario.reference_samples()
+    x1r, x2r = ref.x1r, ref.x2r
     if noise is None:
         noise = draw_noise(scenario.noise, n, seed=scenario.seed, tissue=scenario.tissue)
     measure_velocity = scenario.conventions.measurement == "position_velocity"
@@ -129,7 +129,7 @@ def run(
         if own_plant:
             plant.close()
 
-    u_ref = steady_input(x1r[:n], scenario.tissue.alpha, scenario.tissue.beta)
+    u_ref = ref.u_ref[:n]
     conv = scenario.conventions
     du = (uas if conv.cost_control == "applied" else us) - u_ref
     e2 = xs[:n, 1] - x2r[:n]
@@ -148,7 +148,7 @@ def run(
         backend=backend_name,
         t=t,
         x=xs,
-        x_ref=np.stack([x1r, x2r], axis=1),
+        x_ref=ref.x_ref,
         y=ys,
         u_cmd=us,
         u_applied=uas,
