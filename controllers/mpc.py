@@ -40,7 +40,7 @@ import numpy as np
 from controllers import laws
 from controllers.base import CompiledLaw, Controller, register
 from controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
-from controllers.transcription import TranscriptionOptions, problem, samples_per_interval
+from controllers.transcription import SOLVERS, TranscriptionOptions, problem, samples_per_interval
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 ESTIMATORS = ("measurement", "ekf")
@@ -81,6 +81,7 @@ class MPC(Controller):
         scheme: str = "radau",
         tol: float = 1e-10,
         max_iter: int = 500,
+        solver: str = "fatrop",
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
         require_positive("applied_horizon", applied_horizon)
@@ -93,6 +94,7 @@ class MPC(Controller):
             require_nonnegative(f"terminal_weights[{i}]", wgt)
         require_choice("estimator", estimator, ESTIMATORS)
         require_choice("warm_start", warm_start, WARM_STARTS)
+        require_choice("solver", solver, SOLVERS)
         if not isinstance(ekf, EKFSettings):
             raise ConfigError("ekf", ekf, "allowed: an EKFSettings")
         self.prediction_horizon = float(prediction_horizon)
@@ -104,12 +106,14 @@ class MPC(Controller):
         self.warm_start = warm_start
         self.transcription = TranscriptionOptions(
             control_interval=control_interval, degree=degree, scheme=scheme, terminal="free",
-            tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"),
+            tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"), solver=solver,
         )
         self.n_intervals = samples_per_interval(prediction_horizon, control_interval)
         self.n_applied_intervals = samples_per_interval(applied_horizon, control_interval)
         self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
         self.solves: list[dict] = []
+        self.plans: list[np.ndarray] = []
+        """The whole planned force sequence (K,) of each solve, beside ``solves`` [N]."""
         self._table = np.zeros((0, 1))
 
     # ------------------------------------------------------------------ run
@@ -129,10 +133,15 @@ class MPC(Controller):
             problem(scenario.tissue, scenario.weights, self.n_intervals, self._cold)
             if self.transcription.warm_start else self._problem
         )
+        # the reference at every collocation point of the run (and a horizon beyond), once per
+        # reset: each re-plan at sample k (a multiple of h) reads rows k/per .. k/per + K - 1
+        n_mesh = -(-self._n // self._per) + self.n_intervals
+        self._ref_table = self._problem.reference_table(self._reference, n_mesh)
         self._table = np.zeros((self._n, 1))
         self._next = 0
         self._prev = None
         self.solves = []
+        self.plans = []
         if self.estimator == "ekf":
             self._kind = laws.TABLE_EKF
             self._params = ekf_params(scenario, self.ekf)
@@ -153,7 +162,8 @@ class MPC(Controller):
         """Solve at sample k and write the applied part of the plan into table rows k.. ."""
         x0 = self._estimate(y)
         pr = self._problem if self._prev is not None else self._problem_cold
-        ref = pr.reference_samples(self._reference, t)
+        j = k // self._per  # re-plans fall on the mesh: k is a multiple of h / dt
+        ref = self._ref_table[j : j + self.n_intervals]
         start = None
         if self._prev is not None and self.warm_start != "none":
             start = pr.shift(self._prev, self.n_applied_intervals)
@@ -164,14 +174,31 @@ class MPC(Controller):
             terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
         )
         self._prev = sol.raw
+        self.plans.append(sol.u)
         k1 = min(k + self._n_applied, self._n)
         u = np.repeat(sol.u[: self.n_applied_intervals], self._per)
         self._table[k:k1, 0] = u[: k1 - k]
         self.solves.append({
             "t": float(t), "wall_time": sol.stats["wall_time"], "iterations": sol.stats["iterations"],
             "status": sol.stats["status"], "objective": sol.objective, "warm": start is not None,
+            "k": int(k), "x0": (float(x0[0]), float(x0[1])),
         })
         self._next = k1
+
+    def resolve(self, i: int, *, solver: str = "ipopt"):
+        """Solve the problem of recorded solve ``i`` again, cold (from the reference), with ``solver``.
+
+        The same x0, reference window and terminal data as the run's solve: the benchmark's
+        and the tests' independent check of the warm-started fast solver against cold IPOPT.
+        Returns the :class:`~controllers.transcription.CollocationSolution`.
+        """
+        rec = self.solves[i]
+        opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
+        pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts)
+        j = rec["k"] // self._per
+        ref = self._ref_table[j : j + self.n_intervals]
+        return pr.solve(rec["x0"], ref, t0=rec["t"], x_final=(float(ref[-1, -1, 0]), float(ref[-1, -1, 1])),
+                        terminal_weights=self.terminal_weights, input_limit=self.input_limit)
 
     def act(self, k, t, y) -> float:
         if k == self._next:

@@ -23,14 +23,35 @@ Scheme
   every solve (MPC re-plans, OLOPT sweeps).
 
 Scaling: the decision states are x1 / max_position and x2 / max_velocity, the
-force is in N, and the objective is J / rho (N^2 s), so IPOPT's tolerance
+force is in N, and the objective is J / rho (N^2 s), so the solver's tolerance
 ``tol`` (default 1e-10) applies to O(1) quantities.
+
+Layout and solvers
+------------------
+Variables and constraints are ordered stage by stage, as a multi-stage optimal-control
+problem: ``w = [z_0, u_0, zc_0, z_1, u_1, zc_1, ..., z_K]`` (z_k the scaled mesh state,
+u_k the held force, zc_k the 2d scaled collocation states) and
+``g = [cont_0, coll_0, x(t0) - x0, cont_1, coll_1, ..., (x(t0+T) - x_f)]`` with continuity
+written as the "gap-closing" ``z_{k+1} - sum_r D_r z_kr``. That is the structure fatrop
+needs (state z_k, "control" (u_k, zc_k) of 1 + 2d, path rows coll_k), and it keeps the KKT
+matrix banded for the others. ``TranscriptionOptions.solver`` picks the NLP solver:
+
+* ``"ipopt"`` (default here, OLOPT's): IPOPT with MUMPS on the sparse KKT system;
+* ``"fatrop"``: CasADi's fatrop plugin, an IPOPT-like filter interior point that factors
+  the KKT system by a Riccati recursion over the stages (manual structure N = K,
+  nx = 2, nu = 1 + 2d). On MPC's problem (K = 100, d = 3) it does the same iterations as
+  IPOPT at about 40 % of IPOPT's time per solve, and lands on IPOPT's optimum to ~1e-10
+  (MPC's default);
+* ``"sqp"``: ``sqpmethod`` with exact Hessian and the ``qrqp`` QP solver (sparse QR): about
+  70 % of IPOPT's time per warm solve; its QP tolerances leave ~1e-6 N in u when a bound is
+  active.
 
 Costates: with the collocation residual written as ``h f(x_j, u) - h x'(t_j)``, the
 Lagrangian of the NLP is a quadrature of the continuous one, ``J + int lambda^T (f - x') dt``,
 so the Pontryagin costate at collocation point j is (Radau/Gauss costate mapping)
 ``lambda(t_j) = S^-1 mu_j / (c B_j)`` with ``mu_j`` IPOPT's multiplier of that residual,
-``S`` the state scaling and ``c = 1/rho`` the objective scaling (:meth:`CollocationProblem.solve`).
+``S`` the state scaling and ``c = 1/rho`` the objective scaling (:meth:`CollocationProblem.solve`)
+(the multipliers of IPOPT and fatrop agree; those of ``"sqp"`` to its QP tolerance).
 """
 
 from __future__ import annotations
@@ -48,6 +69,7 @@ from graspsim.reference import Reference
 from graspsim.tissue import casadi_dynamics
 
 SCHEMES = ("radau", "legendre")
+SOLVERS = ("ipopt", "fatrop", "sqp")
 TERMINALS = ("fixed", "free")
 
 
@@ -68,7 +90,10 @@ class TranscriptionOptions:
     max_iter: int = 500
     """IPOPT iteration limit."""
     warm_start: bool = False
-    """Build IPOPT with ``warm_start_init_point`` (use the passed multipliers and a small mu_init)."""
+    """Build the solver for warm starts (IPOPT/fatrop: ``warm_start_init_point``, small mu_init)."""
+    solver: str = "ipopt"
+    """NLP solver: ``"ipopt"`` (MUMPS), ``"fatrop"`` (structure-exploiting interior point) or
+    ``"sqp"`` (CasADi ``sqpmethod``, exact Hessian, ``qrqp`` QPs); see :func:`_nlpsol`."""
 
     def __post_init__(self) -> None:
         require_positive("control_interval", self.control_interval)
@@ -77,6 +102,7 @@ class TranscriptionOptions:
         require_choice("scheme", self.scheme, SCHEMES)
         require_choice("terminal", self.terminal, TERMINALS)
         require_positive("tol", self.tol)
+        require_choice("solver", self.solver, SOLVERS)
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ConfigError("max_iter", self.max_iter, "allowed: an integer >= 1")
 
@@ -179,12 +205,18 @@ class CollocationProblem:
         )
         mapped = interval.map(K)
 
-        # ---- decision variables ----
-        Z = ca.SX.sym("Z", 2, K + 1)  # mesh states (scaled)
-        ZC = ca.SX.sym("ZC", 2 * d, K)  # collocation states, column k = interval k
-        U = ca.SX.sym("U", 1, K)  # piecewise-constant force [N]
-        w = ca.vertcat(ca.vec(Z), ca.vec(ZC), ca.vec(U))
-        self._nz, self._nzc = 2 * (K + 1), 2 * d * K
+        # ---- decision variables, stage by stage: w = [z_0, u_0, zc_0, z_1, u_1, zc_1, ..., z_K] ----
+        # (the layout of a multi-stage OCP: state z_k (2), "controls" (u_k, zc_k) (1 + 2d); fatrop's
+        # structure detection needs it, and it keeps the KKT matrix banded for every solver)
+        ns = 3 + 2 * d  # variables per stage
+        Zs = [ca.SX.sym(f"z{k}", 2) for k in range(K + 1)]
+        Us = [ca.SX.sym(f"u{k}") for k in range(K)]
+        ZCs = [ca.SX.sym(f"zc{k}", 2, d) for k in range(K)]
+        w = ca.vertcat(*[v for k in range(K) for v in (Zs[k], Us[k], ca.vec(ZCs[k]))], Zs[K])
+        base = ns * np.arange(K)[:, None]
+        self._iZ = np.vstack([base + np.arange(2), ns * K + np.arange(2)[None, :]])  # (K+1, 2)
+        self._iU = (base + 2).ravel()  # (K,)
+        self._iZC = base + 3 + np.arange(2 * d)  # (K, 2d): point-major (x1, x2) per point
 
         # ---- parameters: initial state, terminal target/reference, terminal weights, reference ----
         P_x0 = ca.SX.sym("x0", 2)
@@ -193,48 +225,35 @@ class CollocationProblem:
         P_ref = ca.SX.sym("ref", 3 * d, K)
         p = ca.vertcat(P_x0, P_xf, P_phi, ca.vec(P_ref))
 
-        # ---- dynamics constraints (collocation + continuity) ----
-        ZC3 = ca.horzsplit(ZC, 1)
-        zc_list = [ca.reshape(col, 2, d) for col in ZC3]
-        ref_list = [ca.reshape(col, 3, d) for col in ca.horzsplit(P_ref, 1)]
-        # mapped call: stack the interval arguments horizontally
+        # ---- constraints, stage by stage: [cont_0, coll_0, init, cont_1, coll_1, ...] (+ terminal) ----
+        # continuity is written z_{k+1} - sum_r D_r z_kr ("gap closing" x_{k+1} - F(x_k, u_k), fatrop's form)
         coll_all, cont_all, cost_all = mapped(
-            Z[:, :K], ca.horzcat(*zc_list), U, Z[:, 1:], ca.horzcat(*ref_list)
+            ca.horzcat(*Zs[:K]), ca.horzcat(*ZCs), ca.horzcat(*Us), ca.horzcat(*Zs[1:]),
+            ca.horzcat(*[ca.reshape(P_ref[:, k], 3, d) for k in range(K)]),
         )
         g_coll = ca.reshape(coll_all, 2 * d, K)  # column k: interval k's residuals, point-major
-        g_cont = cont_all  # (2, K)
-
-        # ---- boundary conditions ----
-        g_init = Z[:, 0] - P_x0 / Sv
-        g = [g_init, ca.vec(g_coll), ca.vec(g_cont)]
+        g = []
+        for k in range(K):
+            g += [-cont_all[:, k], g_coll[:, k]]
+            if k == 0:
+                g.append(Zs[0] - P_x0 / Sv)
+        gb = 2 + 2 * d  # constraints per stage (+ 2 initial-state rows in stage 0)
+        off = gb * np.arange(K)[:, None] + 2 * (np.arange(K)[:, None] > 0)
+        self._igk = off + np.arange(2)  # (K, 2) continuity rows
+        self._igc = off + 2 + np.arange(2 * d)  # (K, 2d) collocation rows
+        self._ig0 = np.arange(gb, gb + 2)  # initial-state rows
         if options.terminal == "fixed":
-            g.append(Z[:, K] - P_xf / Sv)
+            g.append(Zs[K] - P_xf / Sv)
 
         # ---- objective: J/rho by quadrature + Phi = phi1 (x1-x1f)^2 + phi2 (x2-x2f)^2 ----
-        eK = Sv * Z[:, K] - P_xf
+        eK = Sv * Zs[K] - P_xf
         phi = P_phi[0] * eK[0] ** 2 + P_phi[1] * eK[1] ** 2
         obj = ca.sum2(cost_all) + c * phi
 
-        ipopt = {
-            "print_level": 0,
-            "tol": options.tol,
-            "max_iter": options.max_iter,
-            "sb": "yes",
-            "hessian_approximation": "exact",
-        }
-        if options.warm_start:
-            ipopt.update(
-                {
-                    "warm_start_init_point": "yes",
-                    "warm_start_bound_push": 1e-9,
-                    "warm_start_mult_bound_push": 1e-9,
-                    "mu_init": 1e-6,
-                }
-            )
         nlp = {"x": w, "p": p, "f": obj, "g": ca.vertcat(*g)}
-        self.solver = ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
         self.ng = int(sum(gi.numel() for gi in g))
         self.nw = int(w.numel())
+        self.solver = _nlpsol(nlp, options, K, d, self.ng)
 
     # ------------------------------------------------------------------ helpers
     def collocation_times(self, t0: float) -> np.ndarray:
@@ -249,6 +268,19 @@ class CollocationProblem:
         ur = reference.steady_input(tc)
         return np.stack([x1r, x2r, ur], axis=-1)
 
+    def reference_table(self, reference: Reference, n_mesh: int) -> np.ndarray:
+        """(n_mesh, d, 3): :meth:`reference_samples` of intervals 0..n_mesh-1 of the mesh from t = 0.
+
+        Rows j..j+K-1 are exactly ``reference_samples(reference, j h)`` up to round-off in the
+        times (the same points, (j + i + tau) h against j h + (i + tau) h): a re-planning
+        controller samples the reference once per run and slices it.
+        """
+        tc = (np.arange(n_mesh)[:, None] + self.tau[None, 1:]) * self.h
+        tc = np.minimum(tc, reference.spec.t_final)
+        x1r, x2r, _ = reference.evaluate(tc)
+        ur = reference.steady_input(tc)
+        return np.stack([x1r, x2r, ur], axis=-1)
+
     def initial_guess(self, ref_samples: np.ndarray) -> np.ndarray:
         """Scaled w from the reference itself (x = x_r, u = u_r)."""
         S = self.S
@@ -256,31 +288,29 @@ class CollocationProblem:
         Z = np.vstack([xr[:1, 0, :], xr[:, -1, :]])  # (K+1, 2), start at first colloc point value
         ZC = xr.reshape(self.K, 2 * self.d)  # point-major (x1,x2) per point
         U = ref_samples[:, :, 2].mean(axis=1)
-        return np.concatenate([Z.ravel(), ZC.ravel(), U])
+        w = np.empty(self.nw)
+        w[self._iZ], w[self._iZC], w[self._iU] = Z, ZC, U
+        return w
 
     def shift(self, raw: dict, n: int) -> dict:
         """Primal/dual start for a horizon ``n`` intervals later: shift, pad with the last interval."""
         K, d = self.K, self.d
 
         def shift_w(v):
-            Z = v[: self._nz].reshape(K + 1, 2)
-            ZC = v[self._nz : self._nz + self._nzc].reshape(K, 2 * d)
-            U = v[self._nz + self._nzc :]
-            return np.concatenate(
-                [_shift_rows(Z, n).ravel(), _shift_rows(ZC, n).ravel(), _shift_rows(U, n)]
-            )
+            out = v.copy()
+            for idx in (self._iZ, self._iZC, self._iU):
+                out[idx] = _shift_rows(v[idx], n)
+            return out
 
         out = {"x": shift_w(raw["x"])}
         if "lam_x" in raw:
             out["lam_x"] = shift_w(raw["lam_x"])
         if "lam_g" in raw:
             v = raw["lam_g"]
-            i0, i1, i2 = 2, 2 + 2 * d * K, 2 + 2 * d * K + 2 * K
-            gc = v[i0:i1].reshape(K, 2 * d)
-            gk = v[i1:i2].reshape(K, 2)
-            out["lam_g"] = np.concatenate(
-                [v[:i0], _shift_rows(gc, n).ravel(), _shift_rows(gk, n).ravel(), v[i2:]]
-            )
+            lg = v.copy()
+            for idx in (self._igc, self._igk):
+                lg[idx] = _shift_rows(v[idx], n)
+            out["lam_g"] = lg
         return out
 
     # ------------------------------------------------------------------ solve
@@ -318,8 +348,8 @@ class CollocationProblem:
         ubx = np.inf * np.ones(self.nw)
         if input_limit is not None:
             require_positive("input_limit", input_limit)
-            lbx[self._nz + self._nzc :] = -input_limit
-            ubx[self._nz + self._nzc :] = input_limit
+            lbx[self._iU] = -input_limit
+            ubx[self._iU] = input_limit
         args = {"p": p, "lbg": 0.0, "ubg": 0.0, "lbx": lbx, "ubx": ubx}
         if start is None:
             args["x0"] = self.initial_guess(ref)
@@ -334,21 +364,21 @@ class CollocationProblem:
         wall = _time.perf_counter() - w0
         st = self.solver.stats()
         stats = {
-            "status": st["return_status"],
+            "status": _status(self.options.solver, st),
             "success": bool(st["success"]),
             "iterations": int(st["iter_count"]),
             "wall_time": wall,
         }
         if not st["success"]:
-            raise SolverError("ipopt", st["return_status"], f"after {stats['iterations']} iterations")
+            raise SolverError(self.options.solver, stats["status"], f"after {stats['iterations']} iterations")
         x = np.asarray(res["x"]).ravel()
         lam_g = np.asarray(res["lam_g"]).ravel()
         lam_x = np.asarray(res["lam_x"]).ravel()
         S = self.S
-        Z = x[: self._nz].reshape(K + 1, 2) * S
-        ZC = x[self._nz : self._nz + self._nzc].reshape(K, d, 2) * S
-        U = x[self._nz + self._nzc :].copy()
-        mu = lam_g[2 : 2 + 2 * d * K].reshape(K, d, 2)
+        Z = x[self._iZ] * S
+        ZC = x[self._iZC].reshape(K, d, 2) * S
+        U = x[self._iU]
+        mu = lam_g[self._igc].reshape(K, d, 2)
         costate = mu / (S * self.obj_scale * self.B[1:, None])
         stats["objective_scaled"] = float(res["f"])
         return CollocationSolution(
@@ -364,6 +394,48 @@ class CollocationProblem:
             stats=stats,
             raw={"x": x, "lam_g": lam_g, "lam_x": lam_x},
         )
+
+
+def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
+    """The CasADi solver of ``nlp`` for ``options.solver`` (stage layout of :class:`CollocationProblem`)."""
+    tol, max_iter = options.tol, options.max_iter
+    if options.solver == "ipopt":
+        ipopt = {"print_level": 0, "tol": tol, "max_iter": max_iter, "sb": "yes",
+                 "hessian_approximation": "exact"}
+        if options.warm_start:
+            ipopt.update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
+                          "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6})
+        return ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+    if options.solver == "fatrop":
+        fatrop = {"print_level": 0, "tolerance": tol, "max_iter": max_iter}
+        if options.warm_start:
+            fatrop.update({"mu_init": 1e-6})
+        ng_end = ng - (K * (2 + 2 * d) + 2)
+        opts = {"structure_detection": "manual", "N": K, "nx": [2] * (K + 1), "nu": [1 + 2 * d] * K + [0],
+                "ng": [2 * d + 2] + [2 * d] * (K - 1) + [ng_end], "equality": [True] * ng,
+                "fatrop": fatrop, "print_time": False, "expand": True}
+        return ca.nlpsol("colloc", "fatrop", nlp, opts)
+    opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter,
+            "tol_pr": tol, "tol_du": tol, "print_header": False, "print_iteration": False,
+            "print_status": False, "print_time": False,
+            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
+                              "error_on_fail": False}}
+    return ca.nlpsol("colloc", "sqpmethod", nlp, opts)
+
+
+_UNIFIED = {"SOLVER_RET_SUCCESS": "Solve_Succeeded", "SOLVER_RET_LIMITED": "Maximum_Iterations_Exceeded"}
+_FATROP = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded"}
+"""fatrop's return flags (0: converged, 1: iteration limit; measured: max_iter = n stops at n + 1 iterates)."""
+
+
+def _status(solver: str, stats: dict) -> str:
+    """IPOPT's ``return_status``; the other solvers' statuses in IPOPT's words."""
+    if solver == "ipopt":
+        return stats["return_status"]
+    if solver == "fatrop" and stats.get("return_status") in _FATROP:
+        return _FATROP[stats["return_status"]]
+    uni = stats.get("unified_return_status", "")
+    return _UNIFIED.get(uni, f"{uni or 'unknown'} ({stats.get('return_status')})")
 
 
 def _shift_rows(a: np.ndarray, n: int) -> np.ndarray:

@@ -128,31 +128,41 @@ def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str
     return {"batch_runs_per_s": rates, "batch_scaling_efficiency": eff, "batch_seeds": n_seeds}
 
 
-def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01) -> dict[str, Any]:
-    """MPC (t_p = 1 s) re-planning every ``applied_horizon``: per-solve times, warm and cold, and the run's wall time."""
+def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every: int = 10) -> dict[str, Any]:
+    """MPC (t_p = 1 s) re-planning every ``applied_horizon``: per-solve times, warm and cold, and the run's wall time.
+
+    The warm figures are the run's own solves (MPC's default solver, warm-started). The cold
+    baseline re-solves every ``cold_every``-th recorded problem (same x0, reference window and
+    terminal data) with IPOPT from the reference guess (:meth:`controllers.mpc.MPC.resolve`);
+    ``cost_rel_diff`` is the largest |J_warm - J_ipopt| / |J_ipopt| over them and
+    ``plan_max_abs_diff_N`` the largest difference of their planned forces.
+    """
     if "mpc" not in available():
         return {"mpc_solve_ms": None, "mpc_10ms_run_wall_s": None}
     sc = scenario.with_noise(5.0, 5.0, seed=0)
     warm = make("mpc", applied_horizon=applied_horizon)
+    warm.reset(sc)  # builds (and caches) the solvers outside the timed run, as a real-time loop would
     t0 = time.perf_counter()
     run(warm, sc, backend="ode")
     wall = time.perf_counter() - t0
     walls = np.array([s["wall_time"] for s in warm.solves if s.get("warm")]) * 1e3
-    # the same problems solved cold, for a sample of re-plan times (every 10th)
-    cold = make("mpc", applied_horizon=applied_horizon, warm_start="none")
-    run(cold, sc, backend="ode") if len(warm.solves) <= 50 else None
-    cold_walls = np.array([s["wall_time"] for s in cold.solves]) * 1e3 if cold.solves else np.array([np.nan])
-    obj_w = np.array([s["objective"] for s in warm.solves])
-    obj_c = np.array([s["objective"] for s in cold.solves]) if cold.solves else obj_w
-    n = min(obj_w.size, obj_c.size)
-    rel = float(np.max(np.abs(obj_w[:n] - obj_c[:n]) / np.maximum(np.abs(obj_c[:n]), 1e-300))) if n else float("nan")
+    picked = range(0, len(warm.solves), max(1, cold_every))
+    cold_walls, rel, du = [], [], []
+    for i in picked:
+        ref = warm.resolve(i, solver="ipopt")
+        cold_walls.append(ref.stats["wall_time"])
+        rel.append(abs(warm.solves[i]["objective"] - ref.objective) / max(abs(ref.objective), 1e-300))
+        du.append(float(np.max(np.abs(warm.plans[i] - ref.u))))
     return {
         "mpc_solve_ms": {
             "median": float(np.median(walls)) if walls.size else float("nan"),
             "p99": float(np.percentile(walls, 99)) if walls.size else float("nan"),
-            "cold_ipopt_median": float(np.nanmedian(cold_walls)),
-            "cost_rel_diff": rel,
+            "cold_ipopt_median": float(np.median(cold_walls)) * 1e3 if cold_walls else float("nan"),
+            "cost_rel_diff": float(np.max(rel)) if rel else float("nan"),
+            "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
             "n_solves": len(warm.solves),
+            "n_cold": len(cold_walls),
+            "solver": warm.transcription.solver,
         },
         "mpc_10ms_run_wall_s": wall,
         "mpc_applied_horizon_s": applied_horizon,

@@ -2,7 +2,9 @@
 
 Structural checks use a short reference (ramps of 0.5 s, t_f = 3 s) at a 1 ms sample
 period; the paper comparison runs the full 20 s at 0.1 ms (a few seconds: each MPC
-solve of the paper's 1 s horizon takes ~10 ms).
+solve of the paper's 1 s horizon takes a few ms). The fast solver (fatrop, the default)
+is checked against cold IPOPT solves of the very same problems; speed figures are in
+``graspsim bench`` only.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import numpy as np
 import pytest
 
 from controllers import make
+from controllers.transcription import CollocationProblem, TranscriptionOptions
 from graspsim.errors import ConfigError, SolverError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
@@ -156,3 +159,61 @@ def test_paper_noise_free_open_loop_beats_mpc():
     assert J_ol <= J_mpc
     # within the paper's own ratio band: MPC is "slightly worse" (paper: +5.8 %)
     assert J_mpc / J_ol < 1.2
+
+
+@pytest.fixture(scope="module")
+def noisy_mpc():
+    """A warm-started MPC run (default solver) re-planning every 0.1 s from the EKF estimate: 30 solves."""
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE).with_noise(5.0, 5.0, seed=3)
+    c = make("mpc", applied_horizon=0.1)
+    run(c, sc)
+    return c
+
+
+def test_fast_solver_equals_cold_ipopt(noisy_mpc):
+    """Each warm-started fast solve equals a cold IPOPT solve of the same problem.
+
+    Both solvers stop at tol = 1e-10 on the scaled KKT conditions (objective J/rho and states
+    O(1)): their optima then agree to ~1e-10 in u and, J being stationary there, closer in J
+    (measured over the paper's 2000 re-plans: 3e-10 relative in J, 9e-11 N in u). The allowed
+    1e-6 relative (issue 5's criterion) is 1e4 times the solver tolerance yet far below any
+    modelling difference (the mesh changes J by ~1e-3): a wrong warm start, a solve stopped
+    early or a mis-ordered structure shows up at 1e-4 or more.
+    """
+    c = noisy_mpc
+    assert c.transcription.solver == "fatrop"
+    assert len(c.solves) == 30 and all(s["status"] == "Solve_Succeeded" for s in c.solves)
+    for i in (0, 1, 7, 15, 22, 29):
+        ref = c.resolve(i, solver="ipopt")
+        assert ref.stats["status"] == "Solve_Succeeded"
+        J = c.solves[i]["objective"]
+        assert abs(J - ref.objective) <= 1e-6 * abs(ref.objective)
+        assert np.max(np.abs(c.plans[i] - ref.u)) <= 1e-6 * np.max(np.abs(ref.u))
+
+
+@pytest.mark.parametrize("solver", ["fatrop", "sqp"])
+@pytest.mark.parametrize("terminal", ["free", "fixed"])
+def test_every_solver_equals_ipopt_on_the_shared_transcription(solver, terminal):
+    """The one collocation builder solved by fatrop / sqpmethod gives IPOPT's optimum (1e-6 relative).
+
+    Fixed end (OLOPT's Eq. 18) and floating end, with a terminal cost and an input bound active
+    on the ramp (|u| <= 24 N < the 25 N hold force): every row kind of the stage layout is
+    exercised. Tolerance as in the test above (all three stop at tol = 1e-10; measured: fatrop
+    1e-15 relative in J and u, sqp 8e-10 in J and 1e-6 N in u, qrqp's own QP tolerance at the
+    active bound).
+    """
+    sc = Scenario(reference_spec=SHORT)
+    opts = {"control_interval": 0.01, "terminal": terminal}
+    ip = CollocationProblem(sc.tissue, sc.weights, 100, TranscriptionOptions(**opts))
+    fast = CollocationProblem(sc.tissue, sc.weights, 100, TranscriptionOptions(**opts, solver=solver))
+    ref = ip.reference_samples(sc.reference, 0.4)
+    kw = dict(t0=0.4, x_final=(float(ref[-1, -1, 0]), 0.0), terminal_weights=(1e3, 10.0), input_limit=24.0)
+    a = ip.solve((0.004, 0.01), ref, **kw)
+    b = fast.solve((0.004, 0.01), ref, **kw)
+    assert b.stats["status"] == "Solve_Succeeded"
+    assert a.u.max() >= 24.0 - 1e-6  # the bound is active
+    assert abs(a.objective - b.objective) <= 1e-6 * abs(a.objective)
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-6 * np.abs(a.u).max())
+    assert np.all(np.abs(b.x_mesh - a.x_mesh).max(axis=0) <= 1e-6 * np.abs(a.x_mesh).max(axis=0))
+    # the multipliers (costates, Eq. 19-22) too: measured 1e-15 (fatrop), 3e-8 (sqp) relative
+    assert np.abs(b.costate - a.costate).max() <= 1e-6 * np.abs(a.costate).max()
