@@ -56,6 +56,7 @@ so the Pontryagin costate at collocation point j is (Radau/Gauss costate mapping
 
 from __future__ import annotations
 
+import threading
 import time as _time
 from dataclasses import dataclass, field
 
@@ -254,6 +255,19 @@ class CollocationProblem:
         self.ng = int(sum(gi.numel() for gi in g))
         self.nw = int(w.numel())
         self.solver = _nlpsol(nlp, options, K, d, self.ng)
+        self._local = threading.local()
+
+    def _buffers(self) -> "_SolverIO":
+        """This thread's zero-copy argument/result arrays bound to the solver (``Function.buffer``).
+
+        Calling the solver with a dict of numpy arrays converts each to a DM: ~0.5 ms per solve
+        at K = 100, a quarter of a warm fatrop solve. The buffer reads and writes these numpy
+        arrays in place. One per thread: a buffer owns one solver memory.
+        """
+        io = getattr(self._local, "io", None)
+        if io is None:
+            io = self._local.io = _SolverIO(self.solver)
+        return io
 
     # ------------------------------------------------------------------ helpers
     def collocation_times(self, t0: float) -> np.ndarray:
@@ -350,7 +364,7 @@ class CollocationProblem:
             require_positive("input_limit", input_limit)
             lbx[self._iU] = -input_limit
             ubx[self._iU] = input_limit
-        args = {"p": p, "lbg": 0.0, "ubg": 0.0, "lbx": lbx, "ubx": ubx}
+        args = {"p": p, "lbg": 0.0, "ubg": 0.0, "lbx": lbx, "ubx": ubx, "lam_x0": 0.0, "lam_g0": 0.0}
         if start is None:
             args["x0"] = self.initial_guess(ref)
         else:
@@ -359,10 +373,14 @@ class CollocationProblem:
                 args["lam_g0"] = start["lam_g"]
             if "lam_x" in start:
                 args["lam_x0"] = start["lam_x"]
+        io = self._buffers()
+        for name, value in args.items():
+            io.inputs[name][:] = value
         w0 = _time.perf_counter()
-        res = self.solver(**args)
+        io.trigger()
         wall = _time.perf_counter() - w0
-        st = self.solver.stats()
+        res = {name: out.copy() for name, out in io.outputs.items()}
+        st = io.buffer.stats()
         stats = {
             "status": _status(self.options.solver, st),
             "success": bool(st["success"]),
@@ -380,7 +398,7 @@ class CollocationProblem:
         U = x[self._iU]
         mu = lam_g[self._igc].reshape(K, d, 2)
         costate = mu / (S * self.obj_scale * self.B[1:, None])
-        stats["objective_scaled"] = float(res["f"])
+        stats["objective_scaled"] = float(res["f"][0])
         return CollocationSolution(
             t_mesh=t0 + np.arange(K + 1) * self.h,
             x_mesh=Z,
@@ -389,7 +407,7 @@ class CollocationProblem:
             u=U,
             u_ref_colloc=ref[:, :, 2].copy(),
             costate=costate,
-            objective=float(res["f"]) / self.obj_scale,
+            objective=float(res["f"][0]) / self.obj_scale,
             weights=self.B[1:].copy(),
             stats=stats,
             raw={"x": x, "lam_g": lam_g, "lam_x": lam_x},
@@ -413,7 +431,7 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
         ng_end = ng - (K * (2 + 2 * d) + 2)
         opts = {"structure_detection": "manual", "N": K, "nx": [2] * (K + 1), "nu": [1 + 2 * d] * K + [0],
                 "ng": [2 * d + 2] + [2 * d] * (K - 1) + [ng_end], "equality": [True] * ng,
-                "fatrop": fatrop, "print_time": False, "expand": True}
+                "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False}
         return ca.nlpsol("colloc", "fatrop", nlp, opts)
     opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter,
             "tol_pr": tol, "tol_du": tol, "print_header": False, "print_iteration": False,
@@ -421,6 +439,19 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
             "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
                               "error_on_fail": False}}
     return ca.nlpsol("colloc", "sqpmethod", nlp, opts)
+
+
+class _SolverIO:
+    """A solver's ``Function.buffer`` with its input and output numpy arrays (kept alive here)."""
+
+    def __init__(self, solver: ca.Function) -> None:
+        self.buffer, self.trigger = solver.buffer()
+        self.inputs = {n: np.zeros(solver.nnz_in(i)) for i, n in enumerate(solver.name_in())}
+        self.outputs = {n: np.zeros(solver.nnz_out(i)) for i, n in enumerate(solver.name_out())}
+        for i, n in enumerate(solver.name_in()):
+            self.buffer.set_arg(i, memoryview(self.inputs[n]))
+        for i, n in enumerate(solver.name_out()):
+            self.buffer.set_res(i, memoryview(self.outputs[n]))
 
 
 _UNIFIED = {"SOLVER_RET_SUCCESS": "Solve_Succeeded", "SOLVER_RET_LIMITED": "Maximum_Iterations_Exceeded"}
