@@ -11,7 +11,25 @@ takes t_p = t_a = 1 s (Sec. V). Beyond t_f the reference holds its last value
 
 The solver is built once per structure and each solve is warm-started from the
 previous solution shifted by t_a (primal and dual). Every solve is recorded
-(``info()["solves"]``: time, wall time, iterations, status).
+(``info()["solves"]``: time, wall time, iterations, status, objective, x0; ``plans``: the
+whole planned force of each), and :meth:`MPC.resolve` solves a recorded problem again
+cold with another solver (the check against cold IPOPT in the tests and the benchmark).
+
+Solver (``solver``, default ``"fatrop"``). Measured on the paper's problem (t_p = 1 s,
+Radau d = 3, h = 10 ms: 100 intervals, 902 variables), re-planning every 10 ms over 20 s
+from the EKF estimate at 5 %/5 % noise (``graspsim.bench.mpc_solves``), 2 cores:
+
+* IPOPT, warm (``warm_start_init_point``, mu_init 1e-6): median ~3.8-5.8 ms per solve;
+* ``sqpmethod`` + ``qrqp``: ~2.6 ms (and ~1e-6 N from IPOPT's u when a bound is active);
+* fatrop (Riccati on the stage structure): ~1.8 ms, then ~1.35 ms median and ~2.2 ms
+  99th percentile once the solver is called through ``Function.buffer`` (no numpy-to-DM
+  conversion), the whole 2000-solve run in ~4-5 s; cold IPOPT ~4.3 ms. The
+  plans equal cold IPOPT's to ~1e-10 (relative in J, and in N).
+* JIT-compiling fatrop's functions (gcc -O1) saved a further ~0.2 ms per solve at a ~20 s
+  build per process: not done (every test and sweep worker would pay the build).
+
+All solve the same NLP (one shared transcription); fatrop does IPOPT's iterations
+(2 per warm solve, 3 on larger jumps) on a cheaper linear algebra.
 
 State estimate at re-plan (``estimator``; the paper: "acquired by either
 measurements or calculations"). The default is the EKF: re-planning from the raw
@@ -61,7 +79,9 @@ class MPC(Controller):
         estimator: ``"measurement"`` or ``"ekf"``.
         ekf: :class:`~controllers.estimators.EKFSettings` (noise levels the filter assumes).
         warm_start: ``"primal_dual"`` (shifted x, lam_g, lam_x), ``"primal"`` (x only) or ``"none"``.
-        degree, scheme, tol, max_iter: collocation and IPOPT settings.
+        degree, scheme, tol, max_iter: collocation and solver settings.
+        solver: ``"fatrop"`` (default: the fastest that equals cold IPOPT), ``"ipopt"`` or ``"sqp"``
+            (:data:`controllers.transcription.SOLVERS`).
     """
 
     has_compiled = True
