@@ -70,6 +70,21 @@ def open_sweep(args, config: dict):
     return open_store(args.out, config)
 
 
+def run_sweep(args, plans, config: dict, description: str):
+    """Open ``--out``'s store for ``config``, run ``plans`` there, return (report, [table per plan])."""
+    from graspsim.experiments.sweep import execute, table
+
+    plans = list(plans)
+    store = open_sweep(args, config)
+    executor = executor_from_args(args)
+    try:
+        report = execute(plans, store, executor, progress=not args.no_progress, description=description)
+        return report, [table(p, store) for p in plans]
+    finally:
+        executor.close()
+        store.close()
+
+
 def add_parser(sub):
     p = sub.add_parser("map", help="best controller over the (input, output) noise plane, with statistics (Fig. 6)")
     p.add_argument("--input-noise", dest="input_levels", default="0:10:11",
@@ -90,7 +105,7 @@ def main(args) -> int:
     from graspsim.experiments import noisemap, stats
     from graspsim.experiments.outputs import versions
     from graspsim.experiments.store import write_csv
-    from graspsim.experiments.sweep import SweepPlan, execute, table
+    from graspsim.experiments.sweep import SweepPlan
 
     inputs = noisemap.parse_levels(args.input_levels, "--input-noise")
     outputs = noisemap.parse_levels(args.output_levels, "--output-noise")
@@ -104,14 +119,7 @@ def main(args) -> int:
         backend=check_backend(args.backend),
         seeds_per_task=args.seeds_per_task,
     )
-    store = open_sweep(args, map_config(plan))
-    executor = executor_from_args(args)
-    try:
-        report = execute(plan, store, executor, progress=not args.no_progress, description="map")
-        rows = table(plan, store)
-    finally:
-        executor.close()
-        store.close()
+    report, (rows,) = run_sweep(args, [plan], map_config(plan), "map")
     names = [s.label for s in specs]
     result = summarize_map(rows, names, inputs, outputs)
     with atomic_dir(args.out) as tmp:

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from graspsim.commands.common import add_scenario_options, atomic_dir, positive_int, write_json
-from graspsim.commands.map import add_sweep_options, check_backend, executor_from_args, open_sweep
+from graspsim.commands.map import add_sweep_options, check_backend, run_sweep
 
 
 def add_parser(sub):
@@ -45,7 +45,7 @@ def main(args) -> int:
     from graspsim.experiments import mpc_study, reproduce
     from graspsim.experiments.outputs import versions
     from graspsim.experiments.store import write_csv
-    from graspsim.experiments.sweep import SweepPlan, check_controllers, execute, table
+    from graspsim.experiments.sweep import SweepPlan, check_controllers
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
@@ -74,14 +74,7 @@ def main(args) -> int:
                      seeds=tuple(range(args.seeds)), backend=check_backend(args.backend),
                      seeds_per_task=args.seeds_per_task)
     config = {"command": "mpc-study", **plan.config()}
-    store = open_sweep(args, config)
-    executor = executor_from_args(args)
-    try:
-        report = execute(plan, store, executor, progress=not args.no_progress, description="mpc-study")
-        rows = table(plan, store)
-    finally:
-        executor.close()
-        store.close()
+    report, (rows,) = run_sweep(args, [plan], config, "mpc-study")
     result = {conv: mpc_study.summarize(rows, pairs, cells, convention=conv, reference=reference)
               for conv in ("measured", "true")}
 

@@ -19,8 +19,7 @@ from graspsim.commands.map import (
     add_sweep_options,
     check_backend,
     controllers_from_args,
-    executor_from_args,
-    open_sweep,
+    run_sweep,
     summarize_map,
     write_map_figures,
 )
@@ -45,7 +44,7 @@ def main(args) -> int:
     from graspsim.experiments import noisemap, reproduce, stats
     from graspsim.experiments.outputs import versions
     from graspsim.experiments.store import write_csv
-    from graspsim.experiments.sweep import SweepPlan, execute, table
+    from graspsim.experiments.sweep import SweepPlan
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
@@ -67,16 +66,8 @@ def main(args) -> int:
                              seeds_per_task=args.seeds_per_task)
     config = {"command": "reproduce", "table": plan.config(),
               "map": map_plan.config() if map_plan else None, "trace_seed": args.trace_seed}
-    store = open_sweep(args, config)
-    executor = executor_from_args(args)
-    try:
-        report = execute([plan] + ([map_plan] if map_plan else []), store, executor,
-                         progress=not args.no_progress, description="reproduce")
-        rows = table(plan, store)
-        map_rows = table(map_plan, store) if map_plan else []
-    finally:
-        executor.close()
-        store.close()
+    report, tables = run_sweep(args, [plan] + ([map_plan] if map_plan else []), config, "reproduce")
+    rows, map_rows = tables[0], (tables[1] if map_plan else [])
 
     names = [s.label for s in specs]
     summary = reproduce.summarize(rows, names)

@@ -22,7 +22,6 @@ import glob
 import os
 
 import mujoco
-import numpy as np
 from numba import carray, cfunc, types
 from numba.extending import intrinsic, register_jitable
 
