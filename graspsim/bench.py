@@ -91,7 +91,6 @@ def mujoco_step_floor(scenario: Scenario) -> float:
 
     from graspsim.plants import callbacks
     from graspsim.plants.mujoco import load_model
-    from graspsim.plants.native import _mj_step  # noqa: F401  (binds the library)
     from graspsim.fastloop import mujoco_segment
     from controllers import laws
 
@@ -215,7 +214,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
             if quick:
                 rep = ["reproduce", "--seeds", "1", "--t-final", "12", "--out", str(Path(tmp) / "rep")]
                 mp = ["map", "--input-noise", "0:5:2", "--output-noise", "0:5:2", "--seeds", "2",
-                      "--controllers", "feedforward", "fldb", "--t-final", "12", "--out", str(Path(tmp) / "map")]
+                      "--controllers", "feedforward,fldb", "--t-final", "12", "--out", str(Path(tmp) / "map")]
             else:
                 rep = ["reproduce", "--out", str(Path(tmp) / "rep")]
                 mp = ["map", "--input-noise", "0:10:11", "--output-noise", "0:10:11", "--seeds", "10",
