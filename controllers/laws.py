@@ -33,7 +33,7 @@ def table_law(params, state, row, y1, y2):
 def pid_law(params, state, row, y1, y2):
     """PID on the position error; see :mod:`controllers.pid` for params and state layout.
 
-    params = (Kp, Ki, Kd, dt, derivative_mode, filter_alpha, anti_windup, u_max)
+    params = (Kp, Ki, Kd, dt, derivative_mode, filter_alpha, anti_windup, u_max, 1/dt)
     state  = (integral, previous y1, filtered derivative, started)
     row    = (x1r, x2r)
     """
@@ -45,7 +45,7 @@ def pid_law(params, state, row, y1, y2):
         de = row[1] - y2
     else:
         # derivative on the measurement by backward difference (zero on the first sample)
-        dy = 0.0 if state[3] == 0.0 else (y1 - state[1]) / dt
+        dy = 0.0 if state[3] == 0.0 else (y1 - state[1]) * params[8]
         de = row[1] - dy
     # first-order low-pass on the derivative; fa = 0 is no filter
     state[2] = fa * state[2] + (1.0 - fa) * de if state[3] != 0.0 else de

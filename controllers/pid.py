@@ -166,6 +166,7 @@ class PID(Controller):
                 fa,
                 1.0 if opt.anti_windup else 0.0,
                 scenario.tissue.peak_force,
+                1.0 / dt,
             ],
             dtype=float,
         )

@@ -38,7 +38,9 @@ def tissue_stiffness(p, alpha, beta):
 @register_jitable(inline="always")
 def acceleration(x1, x2, u, mass, damping, alpha, beta):
     """Second row of f(x) + g(x) u, Eq. 3: x2' in [m/s^2] for force ``u`` [N]."""
-    return (u - damping * x2 - tissue_force(x1, alpha, beta)) / mass
+    # times 1/m rather than divided by m: the reciprocal is hoisted out of compiled loops
+    # (and it is what MuJoCo does with its inverse mass diagonal)
+    return (u - damping * x2 - tissue_force(x1, alpha, beta)) * (1.0 / mass)
 
 
 @register_jitable(inline="always")
