@@ -72,7 +72,8 @@ def controller_runs(scenario: Scenario, controllers, *, repeats: int, python_loo
     out: dict[str, dict] = {"ode_run_s": {}, "python_loop_run_s": {}, "mujoco_run_s": {},
                             "mujoco_python_callback_run_s": {}}
     for name in controllers:
-        out["ode_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode"), repeats)
+        # the compiled ODE run takes tens of ms: more repeats for a steady median
+        out["ode_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode"), 4 * repeats)
         out["mujoco_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="mujoco"), repeats)
         out["mujoco_python_callback_run_s"][name] = _median_time(
             lambda: run(make(name), sc, backend="mujoco", plant_options={"tissue_callback": "python"}), 1)
