@@ -1,16 +1,15 @@
 """The dm_control environment drives the same MuJoCo plant as the runner."""
 
 import numpy as np
-import pytest
-
 from controllers import make
-from graspsim.errors import ConfigError
+from graspsim.plants import make_plant
 from graspsim.plants.env import grasp_environment
 from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run
 
 
 def test_environment_steps_like_the_runner(short):
+    short = Scenario(reference_spec=short.reference_spec, conventions=Conventions(sample_period=5e-4))
     env = grasp_environment(short)
     try:
         ts = env.reset()
@@ -18,7 +17,7 @@ def test_environment_steps_like_the_runner(short):
         ff.reset(short)
         positions, k = [], 0
         while not ts.last():
-            ts = env.step([ff.act(k, k * 1e-4, np.zeros(2))])
+            ts = env.step([ff.act(k, k * 5e-4, np.zeros(2))])
             positions.append(ts.observation["position"][0])
             k += 1
         assert k == short.n_samples
@@ -29,7 +28,24 @@ def test_environment_steps_like_the_runner(short):
     np.testing.assert_array_equal(np.array(positions), r.x[1:, 0])
 
 
-def test_environment_refuses_a_period_that_is_not_a_multiple_of_the_step(short):
-    sc = Scenario(reference_spec=short.reference_spec, conventions=Conventions(sample_period=1e-4))
-    with pytest.raises(ConfigError):
-        Scenario(reference_spec=sc.reference_spec, conventions=Conventions(sample_period=1e-4, physics_step=3e-5))
+def test_environment_sub_steps_like_the_runner(short):
+    # dm_control derives n_sub_steps from control_timestep / physics timestep (compute_n_steps);
+    # it must be the scenario's substeps, and the trajectory the runner's, exactly
+    sc = Scenario(reference_spec=short.reference_spec, conventions=Conventions(sample_period=1e-3, physics_step=2.5e-4))
+    env = grasp_environment(sc)
+    try:
+        assert env._n_sub_steps == sc.conventions.substeps == 4
+        ts = env.reset()
+        positions = []
+        while not ts.last():
+            ts = env.step([25.0])
+            positions.append(env.physics.data.qpos[0])
+    finally:
+        env.close()
+    with make_plant("mujoco", sc) as plant:
+        plant.reset()
+        expected = []
+        for _ in range(sc.n_samples):
+            plant.step(25.0)
+            expected.append(plant.state[0])
+    np.testing.assert_array_equal(np.array(positions), np.array(expected))
