@@ -93,6 +93,7 @@ def mujoco_step_floor(scenario: Scenario) -> float:
     from graspsim.plants import callbacks
     from graspsim.plants.mujoco import load_model
     from graspsim.fastloop import mujoco_segment
+    from graspsim.plants.native import mj_step_address
     from controllers import laws
 
     if callbacks.installed() is not None:
@@ -102,7 +103,8 @@ def mujoco_step_floor(scenario: Scenario) -> float:
     n = scenario.n_samples
     z = np.zeros(n)
     table = np.zeros((n, 1))
-    plant = (model._address, data._address, data.ctrl, data.qpos, data.qvel, data.actuator_force, 1)
+    plant = (mj_step_address(), model._address, data._address, data.ctrl, data.qpos, data.qvel,
+             data.actuator_force, 1)
     seg = mujoco_segment()
 
     def go():

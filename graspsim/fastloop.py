@@ -27,7 +27,7 @@ def _drop_stale_cache() -> None:
     """numba's cache checks only this file's timestamp, not the laws and plants compiled into the
     loop: drop the cached loop when any of their sources changed since it was built."""
     here = Path(__file__).resolve()
-    deps = [here, *(here.parent / p for p in ("tissue.py", "plants/ode.py")),
+    deps = [here, *(here.parent / p for p in ("tissue.py", "plants/ode.py", "plants/native.py")),
             here.parents[1] / "controllers" / "laws.py", here.parents[1] / "controllers" / "estimators.py"]
     digest = hashlib.sha256(b"".join(p.read_bytes() for p in deps if p.exists())).hexdigest()
     cache = here.parent / "__pycache__"
@@ -77,14 +77,14 @@ ode_segment = njit(cache=True, nogil=True)(_make_segment(ode_sample_step))
 """The compiled loop on the analytic plant."""
 
 
-_mujoco_segment = None
-
-
 def mujoco_segment():
-    """The compiled loop on MuJoCo (built on first use: it binds the MuJoCo library)."""
+    """The compiled loop on MuJoCo (imported on first use: it loads the MuJoCo library)."""
+    from graspsim.plants.native import mujoco_sample_step
+
     global _mujoco_segment
     if _mujoco_segment is None:
-        from graspsim.plants.native import mujoco_sample_step
-
-        _mujoco_segment = njit(nogil=True)(_make_segment(mujoco_sample_step))
+        _mujoco_segment = njit(cache=True, nogil=True)(_make_segment(mujoco_sample_step))
     return _mujoco_segment
+
+
+_mujoco_segment = None

@@ -21,7 +21,7 @@ import numpy as np
 from graspsim.errors import ConfigError
 from graspsim.plants import callbacks
 from graspsim.plants.base import PlantBackend
-from graspsim.plants.native import TAG
+from graspsim.plants.native import TAG, mj_step_address
 
 DEFAULT_MJCF = Path(__file__).resolve().parents[2] / "mjcf" / "grasper.xml"
 """The grasper model shipped with graspsim."""
@@ -118,7 +118,8 @@ class MujocoPlant(PlantBackend):
         from graspsim.fastloop import mujoco_segment
 
         d = self.data
-        plant = (self.model._address, d._address, d.ctrl, d.qpos, d.qvel, d.actuator_force, self.substeps)
+        plant = (mj_step_address(), self.model._address, d._address, d.ctrl, d.qpos, d.qvel,
+                 d.actuator_force, self.substeps)
         self._x[:] = self.state
         return mujoco_segment(), plant, self._x
 

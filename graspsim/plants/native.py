@@ -3,9 +3,9 @@
 * :func:`native_passive_callback` is the tissue force of :mod:`graspsim.tissue`
   compiled by numba as a C function ``void(const mjModel*, mjData*)``; MuJoCo
   calls it at every RK4 stage like the Python callback, without the GIL.
-* :func:`mujoco_sample_step` calls ``mj_step`` of the MuJoCo library through
-  ctypes from compiled code, so :mod:`graspsim.fastloop` runs the whole closed
-  loop natively.
+* :func:`mujoco_sample_step` calls ``mj_step`` of the MuJoCo library by its
+  address from compiled code, so :mod:`graspsim.fastloop` runs the whole closed
+  loop natively (and caches it on disk: every address is a run-time argument).
 
 The compiled callback reaches ``qpos``, ``qfrc_passive`` and ``userdata`` of
 ``mjData`` through the struct's pointer fields. Their offsets are found once per
@@ -39,17 +39,6 @@ def _f64_ptr(typingctx, addr):
 
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
-
-    return sig, codegen
-
-
-@intrinsic
-def _void_ptr(typingctx, addr):
-    """Reinterpret an int64 address as ``void*``."""
-    sig = types.voidptr(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.voidptr))
 
     return sig, codegen
 
@@ -147,26 +136,46 @@ def _library_path() -> str:
     return hits[0]
 
 
-_lib = ctypes.CDLL(_library_path())
-_mj_step = _lib.mj_step
-_mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-_mj_step.restype = None
+@functools.lru_cache(maxsize=1)
+def mj_step_address() -> int:
+    """Address of ``mj_step`` in the MuJoCo library the bindings loaded.
+
+    It is passed to the compiled loop as a run-time argument (not baked into the
+    machine code), so that loop can be cached on disk like the ODE's.
+    """
+    lib = ctypes.CDLL(_library_path())
+    return ctypes.cast(lib.mj_step, ctypes.c_void_p).value
+
+
+@intrinsic
+def _call_mj_step(typingctx, fn_addr, m_addr, d_addr):
+    """Call ``void fn(void*, void*)`` at address ``fn_addr`` with two addresses."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        from llvmlite import ir
+
+        fn, m, d = args
+        vp = context.get_value_type(types.voidptr)
+        fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+        builder.call(builder.inttoptr(fn, fnty.as_pointer()), [builder.inttoptr(m, vp), builder.inttoptr(d, vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 @register_jitable(inline="always")
 def mujoco_sample_step(plant, force, x):
     """Set the motor command, take ``substeps`` mj_step calls, read the state into ``x``.
 
-    ``plant = (model address, data address, ctrl, qpos, qvel, actuator_force, substeps)``;
-    the arrays are the bindings' views of ``mjData``. Returns the applied force,
-    which the actuator's ``forcerange`` has already limited.
+    ``plant = (mj_step address, model address, data address, ctrl, qpos, qvel,
+    actuator_force, substeps)``; the arrays are the bindings' views of ``mjData``.
+    Returns the applied force, which the actuator's ``forcerange`` has already limited.
     """
-    m_addr, d_addr, ctrl, qpos, qvel, act_force, n = plant
+    step, m_addr, d_addr, ctrl, qpos, qvel, act_force, n = plant
     ctrl[0] = force
-    mp = _void_ptr(m_addr)
-    dp = _void_ptr(d_addr)
     for _ in range(n):
-        _mj_step(mp, dp)
+        _call_mj_step(step, m_addr, d_addr)
     x[0] = qpos[0]
     x[1] = qvel[0]
     return act_force[0]
