@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from controllers import available, make
-from graspsim.batch import run_seeds
+from graspsim.experiments.sweep import ControllerSpec, run_seeds
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
@@ -123,7 +123,7 @@ def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str
     for w in workers:
         def batch():
             for name in FEEDBACK:
-                run_seeds(name, sc, range(n_seeds), workers=w)
+                run_seeds(ControllerSpec.of(name), sc, range(n_seeds), workers=w)
         seconds = _median_time(batch, 1)
         rates[str(w)] = len(FEEDBACK) * n_seeds / seconds
     eff = rates[str(workers[-1])] / (workers[-1] * rates[str(workers[0])]) if len(workers) > 1 else 1.0

@@ -16,6 +16,7 @@ from graspsim.experiments.sweep import (
     SweepPlan,
     deterministic,
     execute,
+    run_seeds,
     run_task,
     table,
 )
@@ -118,3 +119,20 @@ def test_bad_scheduler_address_is_a_config_error():
     with pytest.raises(ConfigError) as exc:
         DaskExecutor("tcp://127.0.0.1:1", timeout=1.0)
     assert exc.value.field == "--scheduler"
+
+
+def test_seeds_on_threads_equal_the_sweep_records():
+    """run_seeds (threads, one call) gives each seed's record of the sweep engine, exactly."""
+    spec = ControllerSpec("fldb")
+    sc = SHORT.with_noise(5.0, 5.0)
+    one = run_seeds(spec, sc, range(4), workers=1)
+    two = run_seeds(spec, sc, range(4), workers=2)
+    assert [deterministic(r) for r in one] == [deterministic(r) for r in two]
+    plan = _plan(controllers=(spec,), cells=((5.0, 5.0),), seeds=(0, 1, 2, 3), seeds_per_task=4)
+    (task,) = plan.tasks()
+    swept = run_task(task)
+    strip = lambda r: {k: v for k, v in deterministic(r).items() if k != "key"}  # noqa: E731
+    assert [strip(r) for r in one] == [strip(r) for r in swept]
+    assert len({r["J_measured"] for r in one}) == 4  # four seeds, four different noises
+    with pytest.raises(Exception, match="workers"):
+        run_seeds(spec, sc, [0], workers=0)

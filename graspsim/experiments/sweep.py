@@ -31,7 +31,7 @@ import os
 import statistics
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from graspsim.errors import ConfigError, SimulationDiverged, SolverError
@@ -349,6 +349,29 @@ def run_task(task: Task) -> list[dict]:
         sc = task.scenario.with_noise(task.input_noise, task.output_noise, seed)
         out.append(run_one(task.controller, sc, task.backend, dict(task.plant_options), key))
     return out
+
+
+def run_seeds(spec: ControllerSpec, scenario: Scenario, seeds: Iterable[int], *, backend: str = "ode",
+              plant_options: Mapping | None = None, workers: int = 1) -> list[dict]:
+    """One controller over many noise seeds in one call, on ``workers`` threads; records in seed order.
+
+    The compiled loops release the GIL, so threads run seeds in parallel with no new
+    process (no re-import, no re-compile). Rows carry no store key.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError("workers", workers, "allowed: an integer >= 1")
+    opts = dict(plant_options or {})
+
+    def one(seed: int) -> dict:
+        return run_one(spec, replace(scenario, seed=seed), backend, opts, key="")
+
+    seeds = list(seeds)
+    if workers == 1:
+        return [one(s) for s in seeds]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(one, seeds))
 
 
 # -- executors -------------------------------------------------------------------------
