@@ -62,7 +62,7 @@ class PIDOptions:
     backward difference, through a first-order filter of time constant
     tau = Td / N with Td = Kd / Kp and N = 10 (Astrom & Hagglund's usual N in
     2..20; 1.1 ms for the paper's gains). This is what the paper's numbers imply:
-    with it our PID costs 0.97x, 1.05x, 1.14x and 1.11x the paper's J without
+    with it our PID costs 1.07x, 1.02x, 1.12x and 1.06x the paper's J without
     noise, with 5 % input, 5 % output and both noises, and it shows the paper's
     velocity "instability" under output noise -- the differentiated position
     noise, sqrt(2) sigma / dt before the filter. With ``derivative =
