@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
@@ -16,7 +15,7 @@ def add_parser(sub):
 
 def main(args) -> int:
     from graspsim.bench import REQUIRED_KEYS, bench
-    from graspsim.commands.common import check_output_dir
+    from graspsim.commands.common import check_output_dir, print_json_result
 
     if args.out is not None:
         check_output_dir(args.out.parent if str(args.out.parent) else Path("."))
@@ -24,10 +23,5 @@ def main(args) -> int:
     missing = [k for k in REQUIRED_KEYS if k not in result]
     if missing:  # a benchmark that silently drops a figure is a broken benchmark
         raise RuntimeError(f"bench is missing keys {missing}")
-    text = json.dumps(result, indent=2, default=float)
-    if args.out is not None:
-        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(text + "\n")
-        tmp.replace(args.out)
-    print(text)
+    print_json_result(result, args.out)
     return 0

@@ -157,6 +157,16 @@ def atomic_dir(path: Path):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def print_json_result(result, out: Path | None) -> None:
+    """Print ``result`` as JSON and, if ``out`` is given, write the same text there atomically."""
+    text = json.dumps(result, indent=2, default=_jsonable)
+    if out is not None:
+        tmp = Path(out).with_suffix(Path(out).suffix + ".tmp")
+        tmp.write_text(text + "\n")
+        tmp.replace(out)
+    print(text)
+
+
 def write_json(path: Path, obj) -> None:
     Path(path).write_text(json.dumps(obj, indent=2, sort_keys=True, default=_jsonable) + "\n")
 

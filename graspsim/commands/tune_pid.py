@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
-from graspsim.commands.common import add_scenario_options, natural, number, percent, positive_int, scenario_from_args
+from graspsim.commands.common import (
+    add_scenario_options,
+    natural,
+    number,
+    percent,
+    positive_int,
+    print_json_result,
+    scenario_from_args,
+)
 
 
 def add_parser(sub):
@@ -45,10 +52,5 @@ def main(args) -> int:
     else:
         result = compare_pso_grid(scenario, n_particles=args.particles, iterations=args.iterations,
                                   points_per_axis=args.points, **common)
-    text = json.dumps(result, indent=2, default=float)
-    if args.out is not None:
-        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(text + "\n")
-        tmp.replace(args.out)
-    print(text)
+    print_json_result(result, args.out)
     return 0
