@@ -23,7 +23,7 @@ import numpy as np
 
 from controllers.base import Controller
 from graspsim.cost import Cost, quadratic_cost
-from graspsim.errors import SimulationDiverged
+from graspsim.errors import ConfigError, SimulationDiverged
 from graspsim.fastloop import OK
 from graspsim.noise import NoiseDraw, draw_noise
 from graspsim.plants import PlantBackend, make_plant
@@ -94,6 +94,8 @@ def run(
     x1r, x2r = ref.x1r, ref.x2r
     if noise is None:
         noise = draw_noise(scenario.noise, n, seed=scenario.seed, tissue=scenario.tissue)
+    elif any(np.shape(a) != (n,) for a in (noise.input, noise.position, noise.velocity)):
+        raise ConfigError("noise", tuple(np.shape(noise.input)), f"allowed: streams of shape ({n},), one value per sample")
     measure_velocity = scenario.conventions.measurement == "position_velocity"
     runaway = scenario.conventions.runaway_position
 

@@ -101,3 +101,12 @@ def test_rollout_records_what_was_applied(short):
     np.testing.assert_allclose(r.u_applied, np.clip(r.u_cmd + r.noise.input, -50, 50), rtol=0, atol=0)
     np.testing.assert_array_equal(r.y[:, 0], r.x[:-1, 0] + r.noise.position)
     assert r.config["scenario"]["conventions"]["sample_period"] == 1e-4
+
+
+def test_noise_of_the_wrong_length_is_refused(short):
+    from graspsim.errors import ConfigError
+    from graspsim.noise import NoiseSpec, draw_noise
+
+    bad = draw_noise(NoiseSpec(1.0, 1.0), short.n_samples - 1, seed=0, tissue=short.tissue)
+    with pytest.raises(ConfigError, match="noise"):
+        run(make("feedforward"), short, noise=bad)
