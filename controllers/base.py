@@ -105,8 +105,4 @@ def _load_all() -> None:
     import importlib
 
     for mod in ("feedforward", "pid", "fldb", "olopt", "mpc"):
-        try:
-            importlib.import_module(f"controllers.{mod}")
-        except ModuleNotFoundError as exc:  # a controller module not written yet
-            if exc.name != f"controllers.{mod}":
-                raise
+        importlib.import_module(f"controllers.{mod}")

@@ -187,7 +187,8 @@ def _filter_loop(*args):
     if _filter_loop_jit is None:
         from numba import njit
 
-        _filter_loop_jit = njit(cache=True)(_filter_loop_py)
+        # not cached on disk: numba would not see edits to the plant and tissue code it inlines
+        _filter_loop_jit = njit(_filter_loop_py)
     return _filter_loop_jit(*args)
 
 

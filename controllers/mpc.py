@@ -190,7 +190,7 @@ class MPC(Controller):
             if self.warm_start == "primal":
                 start = {"x": start["x"]}
         sol = pr.solve(
-            x0, ref, t0=t, x_final=(float(ref[-1, -1, 0]), float(ref[-1, -1, 1])),
+            x0, ref, t0=t, x_final=self._terminal_reference(t),
             terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
         )
         self._prev = sol.raw
@@ -205,6 +205,11 @@ class MPC(Controller):
         })
         self._next = k1
 
+    def _terminal_reference(self, t: float) -> tuple[float, float]:
+        """x_r(t + t_p), the target of the terminal cost Phi (the reference rests at 0 after t_f)."""
+        x1r, x2r, _ = self._reference.evaluate(np.array(t + self.prediction_horizon))
+        return float(x1r), float(x2r)
+
     def resolve(self, i: int, *, solver: str = "ipopt"):
         """Solve the problem of recorded solve ``i`` again, cold (from the reference), with ``solver``.
 
@@ -217,7 +222,7 @@ class MPC(Controller):
         pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts)
         j = rec["k"] // self._per
         ref = self._ref_table[j : j + self.n_intervals]
-        return pr.solve(rec["x0"], ref, t0=rec["t"], x_final=(float(ref[-1, -1, 0]), float(ref[-1, -1, 1])),
+        return pr.solve(rec["x0"], ref, t0=rec["t"], x_final=self._terminal_reference(rec["t"]),
                         terminal_weights=self.terminal_weights, input_limit=self.input_limit)
 
     def act(self, k, t, y) -> float:

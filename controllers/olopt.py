@@ -110,10 +110,13 @@ class OptimalOpenLoop(Controller):
         path = os.path.join(self.cache_dir, f"olopt-{key}.npz") if self.cache_dir else None
         cached = entry is not None
         if entry is None and path and os.path.exists(path):
-            with np.load(path) as z:
-                entry = {k: z[k] for k in z.files}
-            entry["stats"] = json.loads(str(entry.pop("stats_json")))
-            cached = True
+            try:
+                with np.load(path) as z:
+                    entry = {k: z[k] for k in z.files}
+                entry["stats"] = json.loads(str(entry.pop("stats_json")))
+                cached = True
+            except (OSError, ValueError, KeyError):  # unreadable: a miss, solved and written again
+                entry = None
         if entry is None:
             sol = solve_open_loop(scenario, options=self.transcription, input_limit=self.input_limit)
             entry = {
@@ -122,8 +125,10 @@ class OptimalOpenLoop(Controller):
             }
             if path:
                 os.makedirs(self.cache_dir, exist_ok=True)
-                np.savez(path, **{k: v for k, v in entry.items() if k != "stats"},
+                tmp = f"{path}.{os.getpid()}.tmp.npz"  # written whole, then renamed into place
+                np.savez(tmp, **{k: v for k, v in entry.items() if k != "stats"},
                          stats_json=json.dumps(sol.stats))
+                os.replace(tmp, path)
         _CACHE[key] = entry
         self.solution = entry
         self._stats = dict(entry["stats"], objective=float(entry["objective"]), cached=cached, key=key)

@@ -10,7 +10,7 @@ Layout handed to the law (see :func:`controllers.laws.pid_law`):
 ======  =====================================================================
 params  (Kp [N/m], Ki [N/(m s)], Kd [N s/m], dt [s], derivative mode (0 velocity,
         1 difference), filter coefficient exp(-dt/tau) (0 = off), anti-windup
-        (1/0), u_max [N] = peak force)
+        (1/0), u_max [N] = peak force, 1/dt [1/s])
 state   (integral of e [m s], previous y1 [m], filtered e' [m/s], started (0/1))
 row     (x1r(t_k) [m], x2r(t_k) [m/s])
 ======  =====================================================================

@@ -308,8 +308,6 @@ class CollocationProblem:
 
     def shift(self, raw: dict, n: int) -> dict:
         """Primal/dual start for a horizon ``n`` intervals later: shift, pad with the last interval."""
-        K, d = self.K, self.d
-
         def shift_w(v):
             out = v.copy()
             for idx in (self._iZ, self._iZC, self._iU):

@@ -18,7 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from controllers import available, make
+from controllers import make
+from graspsim.experiments.outputs import versions
 from graspsim.experiments.sweep import ControllerSpec, run_seeds
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
@@ -52,18 +53,6 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return info
-
-
-def versions() -> dict[str, str]:
-    import importlib.metadata as md
-
-    out = {}
-    for pkg in ("graspsim", "numpy", "scipy", "numba", "mujoco", "casadi", "dm-control", "rerun-sdk", "dask"):
-        try:
-            out[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
 def controller_runs(scenario: Scenario, controllers, *, repeats: int, python_loop: bool = True) -> dict[str, dict]:
@@ -139,8 +128,6 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
     ``cost_rel_diff`` is the largest |J_warm - J_ipopt| / |J_ipopt| over them and
     ``plan_max_abs_diff_N`` the largest difference of their planned forces.
     """
-    if "mpc" not in available():
-        return {"mpc_solve_ms": None, "mpc_10ms_run_wall_s": None}
     sc = scenario.with_noise(5.0, 5.0, seed=0)
     warm = make("mpc", applied_horizon=applied_horizon)
     warm.reset(sc)  # builds (and caches) the solvers outside the timed run, as a real-time loop would
@@ -197,7 +184,7 @@ def command_cost(argv: list[str]) -> tuple[float, float, int]:
 def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]:
     """Every figure of the benchmark, one JSON-ready dict."""
     scenario = Scenario(reference_spec=QUICK_REFERENCE) if quick else Scenario()
-    names = [c for c in ("feedforward", "pid", "fldb", "olopt", "mpc") if c in available()]
+    names = ["feedforward", "pid", "fldb", "olopt", "mpc"]
     repeats = 1 if quick else 5
     out: dict[str, Any] = {"quick": quick, "t_final_s": scenario.reference_spec.t_final,
                            "sample_period_s": scenario.conventions.sample_period}
@@ -227,7 +214,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
             w, m, rc = command_cost(mp)
             out.update({"map_wall_s": w, "map_peak_mib": m, "map_exit": rc})
     out["machine"] = machine()
-    out["versions"] = versions()
+    out["versions"] = versions()  # the same record as every sweep's results.json
     return out
 
 

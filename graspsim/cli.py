@@ -30,12 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"graspsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"graspsim.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"graspsim.commands.{name}":
-                continue  # a command not written yet
-            raise
+        module = importlib.import_module(f"graspsim.commands.{name}")
         p = module.add_parser(sub)
         p.set_defaults(_main=module.main)
     return parser

@@ -29,6 +29,16 @@ def test_run_writes_trajectory_and_config(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
 
 
+def test_corner_shape_is_a_choice(capsys):
+    base = ["run", "--json", "--t-final", "12"]
+    assert main(base + ["--corner-shape", "parabolic"]) == 0
+    parabolic = json.loads(capsys.readouterr().out)["J"]
+    assert main(base) == 0
+    cosine = json.loads(capsys.readouterr().out)["J"]
+    assert parabolic < cosine  # constant-acceleration blends need less force (pi^2/8 less)
+    assert main(base + ["--corner-shape", "square"]) == 2
+
+
 def test_toml_config_sets_the_tissue(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text("[tissue]\nalpha = 30.0\n[reference]\nt_final = 12.0\n")
@@ -52,6 +62,8 @@ def test_toml_config_sets_the_tissue(tmp_path, capsys):
         (["run", "--out", "/proc/forbidden/x"], "--out"),
         (["run", "--preset", "fancy"], "preset"),
         (["run", "--cost-state", "both"], "cost_state"),
+        (["run", "--config", "/tmp"], "--config"),
+        (["tune-pid", "--out", "/proc/forbidden/r.json"], "--out"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, needle, tmp_path):

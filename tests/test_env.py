@@ -1,6 +1,7 @@
 """The dm_control environment drives the same MuJoCo plant as the runner."""
 
 import numpy as np
+import pytest
 from controllers import make
 from graspsim.plants import make_plant
 from graspsim.plants.env import grasp_environment
@@ -15,17 +16,23 @@ def test_environment_steps_like_the_runner(short):
         ts = env.reset()
         ff = make("feedforward")
         ff.reset(short)
-        positions, k = [], 0
+        positions, k, episode_return = [], 0, 0.0
         while not ts.last():
             ts = env.step([ff.act(k, k * 5e-4, np.zeros(2))])
             positions.append(ts.observation["position"][0])
+            episode_return += ts.reward
             k += 1
         assert k == short.n_samples
     finally:
         env.close()
-    r = run(make("feedforward"), short, backend="mujoco")
+    commanded = Scenario(reference_spec=short.reference_spec,
+                         conventions=Conventions(sample_period=5e-4, cost_control="commanded"))
+    r = run(make("feedforward"), commanded, backend="mujoco")
     # same model, same callback, same held forces: identical trajectories
     np.testing.assert_array_equal(np.array(positions), r.x[1:, 0])
+    # the return is -J by the runner's rectangle rule (true state, commanded force): the same
+    # terms summed in another order, so equal to a few ulps of the sum
+    assert -episode_return == pytest.approx(r.costs["true"].total, rel=1e-12)
 
 
 def test_environment_sub_steps_like_the_runner(short):

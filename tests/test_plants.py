@@ -64,9 +64,16 @@ def test_crosscheck_ode_against_mujoco_over_20s(paper):
 
 
 def test_python_and_native_callbacks_agree(short):
-    # the same force law evaluated by Python or by the compiled callback: round-off
-    a = compare("feedforward", short.with_noise(5.0, 0.0, seed=1), plant_options={"tissue_callback": "python"})
-    assert a.position < 1e-12
+    # the same force law evaluated by Python (numpy's exp) or by the compiled callback (libm's
+    # exp): the two differ by an ulp now and then, which 20 000 steps carry to ~1e-15; 1e-12 bounds
+    # that with room while any real difference (a wrong sign, a missed stage) is >= 1e-6
+    from graspsim.runner import run
+
+    sc = short.with_noise(5.0, 0.0, seed=1)
+    py = run(make("feedforward"), sc, backend="mujoco", plant_options={"tissue_callback": "python"})
+    native = run(make("feedforward"), sc, backend="mujoco", plant_options={"tissue_callback": "native"})
+    assert py.config["tissue_callback"] == "python" and native.config["tissue_callback"] == "native"
+    np.testing.assert_allclose(py.x, native.x, rtol=0, atol=1e-12)
 
 
 def test_qfrc_applied_would_be_wrong_for_the_stiff_spring(short):

@@ -31,9 +31,7 @@ SHORT = Scenario(
 
 
 def _plan(**kw) -> SweepPlan:
-    from controllers import available
-
-    names = [n for n in ("feedforward", "fldb", "pid") if n in available()]
+    names = ("feedforward", "fldb", "pid")
     base = dict(controllers=tuple(ControllerSpec(n) for n in names), scenario=SHORT,
                 cells=((0.0, 0.0), (5.0, 0.0), (5.0, 5.0)), seeds=(0, 1, 2), seeds_per_task=2)
     base.update(kw)
@@ -59,11 +57,7 @@ def test_order_and_chunking_do_not_change_numbers(tmp_path):
     assert rechunked == ref
     # different seeds give different noise, so the test above can fail
     j = {(r["controller"], r["input_noise"], r["seed"]): r["J_measured"] for r in ref}
-    assert j[("fldb", 5.0, 0)] != j[("fldb", 5.0, 1)] if "fldb" in plan_names(plan) else True
-
-
-def plan_names(plan):
-    return [c.label for c in plan.controllers]
+    assert j[("fldb", 5.0, 0)] != j[("fldb", 5.0, 1)]
 
 
 def test_process_pool_equals_in_process(tmp_path):

@@ -15,10 +15,9 @@ def add_parser(sub):
 
 def main(args) -> int:
     from graspsim.bench import REQUIRED_KEYS, bench
-    from graspsim.commands.common import check_output_dir, print_json_result
+    from graspsim.commands.common import check_output_file, print_json_result
 
-    if args.out is not None:
-        check_output_dir(args.out.parent if str(args.out.parent) else Path("."))
+    check_output_file(args.out)
     result = bench(quick=args.quick, skip_commands=args.skip_commands)
     missing = [k for k in REQUIRED_KEYS if k not in result]
     if missing:  # a benchmark that silently drops a figure is a broken benchmark

@@ -66,7 +66,8 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
         g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"tissue:{f.name}", type=number,
                        help=f"tissue {f.name} (default {f.default})")
     for f in fields(ReferenceSpec):
-        g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"reference:{f.name}", type=number,
+        kind = str if isinstance(f.default, str) else number
+        g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"reference:{f.name}", type=kind,
                        help=f"reference {f.name} (default {f.default})")
     g.add_argument("--sample-period", dest="conventions:sample_period", type=number, help="control and noise period in s")
     g.add_argument("--physics-step", dest="conventions:physics_step", type=number, help="integration step in s (divides the period)")
@@ -92,8 +93,8 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         path = args.config
         try:
             data = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise ConfigError("--config", str(path), "allowed: an existing TOML file") from None
+        except OSError as exc:
+            raise ConfigError("--config", str(path), f"allowed: a readable TOML file ({exc.strerror})") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise ConfigError("--config", str(path), f"allowed: valid TOML ({exc})") from None
         known = {"tissue": TissueParams, "reference": ReferenceSpec, "conventions": type(conv), "weights": CostWeights}
@@ -160,11 +161,22 @@ def atomic_dir(path: Path):
 def print_json_result(result, out: Path | None) -> None:
     """Print ``result`` as JSON and, if ``out`` is given, write the same text there atomically."""
     text = json.dumps(result, indent=2, default=_jsonable)
+    print(text)
     if out is not None:
-        tmp = Path(out).with_suffix(Path(out).suffix + ".tmp")
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(out.suffix + ".tmp")
         tmp.write_text(text + "\n")
         tmp.replace(out)
-    print(text)
+
+
+def check_output_file(path: Path | None) -> None:
+    """Refuse, before any work, an output file whose folder cannot be made or written."""
+    if path is not None:
+        path = Path(path)
+        if path.is_dir():
+            raise ConfigError("--out", str(path), "allowed: a file name (this is a folder)")
+        check_output_dir(path.parent)
 
 
 def write_json(path: Path, obj) -> None:

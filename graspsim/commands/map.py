@@ -7,7 +7,6 @@ Also home of the options every sweep command shares (:func:`add_sweep_options`,
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 from graspsim.commands.common import add_scenario_options, atomic_dir, check_output_dir, positive_int, write_json
@@ -18,7 +17,7 @@ DEFAULT_CONTROLLERS = ("pid", "fldb", "olopt", "mpc")
 def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
     """--controllers, --seeds, --backend, --out, --workers, --scheduler, --seeds-per-task, --no-progress."""
     p.add_argument("--controllers", help="comma-separated controller names (default: " + ",".join(DEFAULT_CONTROLLERS)
-                   + ", those available)")
+                   + ")")
     p.add_argument("--seeds", type=positive_int, default=default_seeds,
                    help=f"noise seeds 0..N-1 per controller and condition (default {default_seeds})")
     p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
@@ -32,19 +31,10 @@ def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
 
 
 def controllers_from_args(args, default=DEFAULT_CONTROLLERS):
-    """The controller specs of ``--controllers``; by default those of ``default`` that exist."""
-    from controllers import available
-
+    """The controller specs of ``--controllers`` (comma-separated names), or ``default``."""
     from graspsim.experiments.sweep import parse_controllers
 
-    if args.controllers is None:
-        have = available()
-        names = [n for n in default if n in have]
-        missing = [n for n in default if n not in have]
-        if missing:
-            print(f"graspsim: note: controllers not available, left out: {', '.join(missing)}", file=sys.stderr)
-        return parse_controllers(names or ["feedforward"], default)
-    return parse_controllers(args.controllers, default)
+    return parse_controllers(args.controllers if args.controllers is not None else list(default), default)
 
 
 def check_backend(name: str) -> str:

@@ -38,8 +38,6 @@ def _floats(text: str, field: str) -> tuple[float, ...]:
 
 
 def main(args) -> int:
-    from controllers import available
-
     from graspsim.commands.common import scenario_from_args
     from graspsim.errors import ConfigError
     from graspsim.experiments import mpc_study, reproduce
@@ -49,10 +47,6 @@ def main(args) -> int:
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
-    have = available()
-    if "mpc" not in have:
-        raise ConfigError("mpc-study", "mpc", "allowed: only with the 'mpc' controller, which is not available "
-                          f"(available: {', '.join(have)})")
     if args.controllers is not None:
         raise ConfigError("--controllers", args.controllers, "allowed: not with mpc-study (it sweeps MPC's horizons)")
     tps = _floats(args.prediction_horizons, "--prediction-horizons")

@@ -11,6 +11,7 @@ from graspsim.commands.common import (
     number,
     percent,
     positive_int,
+    check_output_file,
     print_json_result,
     scenario_from_args,
 )
@@ -43,6 +44,7 @@ def main(args) -> int:
         lo, hi = getattr(args, name)
         if not (0 <= lo < hi):
             raise ConfigError(f"--{name}", [lo, hi], "allowed: 0 <= LO < HI")
+    check_output_file(args.out)
     scenario = scenario_from_args(args)
     bounds = (tuple(args.kp), tuple(args.ki), tuple(args.kd))
     common = dict(bounds=bounds, seed=args.seed, noise=(args.tune_input_noise, args.tune_output_noise),

@@ -28,12 +28,14 @@ def versions() -> dict[str, str]:
     from graspsim import __version__
 
     out["graspsim"] = __version__
-    for mod in ("numpy", "scipy", "numba", "casadi", "mujoco", "dask", "distributed", "rerun"):
+    import importlib.metadata as md
+
+    # read from the installed metadata: no package is imported for it (rerun stays in viz)
+    for pkg in ("numpy", "scipy", "numba", "casadi", "mujoco", "dm-control", "dask", "distributed", "rerun-sdk"):
         try:
-            m = __import__(mod)
-            out[mod] = str(getattr(m, "__version__", "?"))
-        except ImportError:  # pragma: no cover
-            out[mod] = "not installed"
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:  # pragma: no cover
+            out[pkg] = "not installed"
     return out
 
 

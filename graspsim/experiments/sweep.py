@@ -85,8 +85,9 @@ def code_version() -> str:
         not_numbers = {"cli.py", "bench.py", "__main__.py"}  # do not change a run's numbers
         files = [f for f in sorted(root.glob("*.py")) if f.name not in not_numbers]
         files += sorted((root / "plants").glob("*.py"))
+        files += [root / "experiments" / "sweep.py"]  # decides what a stored record holds
         files += sorted(Path(controllers.__file__).resolve().parent.glob("*.py"))
-        files += sorted(root.glob("mjcf/*.xml")) + sorted(root.parent.glob("mjcf/*.xml"))
+        files += sorted(root.parent.glob("mjcf/*.xml"))
         h = hashlib.sha256()
         for f in files:
             h.update(f.name.encode())
@@ -272,27 +273,8 @@ class SweepPlan:
 
 
 def _solve_times(info: Mapping[str, Any]) -> list[float]:
-    """Per-solve wall times in [s] from a controller's info()["solves"], if it reports them."""
-    solves = info.get("solves") if isinstance(info, Mapping) else None
-    if isinstance(solves, Mapping):
-        for name in ("wall_times", "wall_time", "times", "time_s", "wall_s"):
-            if isinstance(solves.get(name), (list, tuple)):
-                solves = solves[name]
-                break
-        else:
-            return []
-    if not isinstance(solves, (list, tuple)):
-        return []
-    out = []
-    for s in solves:
-        if isinstance(s, (int, float)):
-            out.append(float(s))
-        elif isinstance(s, Mapping):
-            for name in ("wall_time", "wall_s", "time", "time_s", "t_wall"):
-                if isinstance(s.get(name), (int, float)):
-                    out.append(float(s[name]))
-                    break
-    return out
+    """Per-solve wall times in [s] from a controller's ``info()["solves"]`` (MPC), else []."""
+    return [float(s["wall_time"]) for s in info.get("solves", ())]
 
 
 def _failed_record(base: dict, status: str, message: str, wall: float) -> dict:

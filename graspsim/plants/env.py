@@ -5,8 +5,9 @@ An episode is one grasp of ``scenario``: the action is the force command [N]
 (dm_control computes the physics sub-steps and refuses a period that is not a
 whole multiple of the physics step), the observation is the measured position
 and velocity with the scenario's output noise, and the reward is minus the
-integrand of Eq. 4 times the period, so an episode's return is -J (true-state
-convention, commanded force, no input noise: those belong to the runner).
+integrand of Eq. 4 at the start of the period times the period, so an episode's
+return is -J of the runner's rectangle rule (true-state convention, commanded
+force; input noise belongs to the runner).
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 
 from graspsim.cost import stage_cost
+from graspsim.errors import ConfigError
 from graspsim.noise import draw_noise
 from graspsim.plants import callbacks
-from graspsim.plants.mujoco import grasper_xml, load_model
+from graspsim.plants.mujoco import DEFAULT_MJCF, grasper_xml
 from graspsim.plants.native import TAG
 
 
@@ -33,9 +35,10 @@ class GraspTask(control.Task):
 
     def __init__(self, scenario) -> None:
         self.scenario = scenario
-        self._ref = scenario.reference
+        self._ref_samples = scenario.reference_samples()
         self._dt = scenario.conventions.sample_period
         self._k = 0
+        self._stage = 0.0
         self._noise = None
         self._rho = scenario.weights.rho(scenario.tissue)
 
@@ -52,8 +55,15 @@ class GraspTask(control.Task):
         return specs.BoundedArray((1,), np.float64, -peak, peak, name="force")
 
     def before_step(self, action, physics) -> None:
-        physics.data.ctrl[0] = float(np.asarray(action).reshape(-1)[0])
-        self._u = physics.data.ctrl[0]
+        # the stage cost of this period: the state at its start, the held force, x_r(t_k), u_r(t_k)
+        k = self._k
+        ref = self._ref_samples
+        u = float(np.asarray(action).reshape(-1)[0])
+        physics.data.ctrl[0] = u
+        w = self.scenario.weights
+        e1 = physics.data.qpos[0] - ref.x1r[k]
+        e2 = physics.data.qvel[0] - ref.x2r[k]
+        self._stage = float(stage_cost(e1, e2, u - ref.u_ref[k], w.position, w.velocity, self._rho)) * self._dt
 
     def after_step(self, physics) -> None:
         self._k += 1
@@ -66,20 +76,16 @@ class GraspTask(control.Task):
         )
 
     def get_reward(self, physics) -> float:
-        t = (self._k - 1) * self._dt
-        x1r, x2r, _ = self._ref.evaluate(np.array(t))
-        ur = self._ref.steady_input(np.array(t))
-        w = self.scenario.weights
-        # the state the period started from is not kept by dm_control; use the end state
-        e1 = physics.data.qpos[0] - x1r
-        e2 = physics.data.qvel[0] - x2r
-        return -float(stage_cost(e1, e2, self._u - ur, w.position, w.velocity, self._rho)) * self._dt
+        return -self._stage
 
 
 def grasp_environment(scenario, *, mjcf_path=None, tissue_callback: str = "native") -> control.Environment:
     """A dm_env environment of one grasp; close it to release the tissue callback."""
-    load_model(scenario, mjcf_path)  # compile once here for a clear error on a bad model
-    physics = dm_mujoco.Physics.from_xml_string(grasper_xml(scenario, mjcf_path))
+    xml = grasper_xml(scenario, mjcf_path)
+    try:
+        physics = dm_mujoco.Physics.from_xml_string(xml)
+    except Exception as exc:  # dm_control wraps MuJoCo's compile error in its own type
+        raise ConfigError("mjcf", str(mjcf_path or DEFAULT_MJCF), f"allowed: a model MuJoCo compiles ({exc})") from None
     callbacks.acquire(tissue_callback)
     env = _Environment(
         physics,

@@ -65,17 +65,19 @@ _PROBES = (
     '</actuator></mujoco>',
 )
 _FIELDS = ("qpos", "qvel", "qfrc_passive", "userdata")
+_SCAN_WORDS = 1 << 15
+"""Words of mjData scanned at most (256 KB; the struct is 162 KB in MuJoCo 4.0)."""
 
 
 def _candidates(xml: str) -> dict[str, set[int]]:
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     wanted = {name: getattr(data, name).ctypes.data for name in _FIELDS}
-    words = (ctypes.c_uint64 * (1 << 22)).from_address(data._address)
+    words = (ctypes.c_uint64 * _SCAN_WORDS).from_address(data._address)
     hits: dict[str, set[int]] = {name: set() for name in _FIELDS}
     # Read word by word up to the last wanted field of the header's order and a margin that
-    # stays inside the (160 KB) struct.
-    for i in range(1 << 22):
+    # stays inside the (160 KB) struct; past _SCAN_WORDS the fields were not found (error).
+    for i in range(_SCAN_WORDS):
         value = words[i]
         for name, addr in wanted.items():
             if value == addr:
