@@ -9,7 +9,7 @@ must give the same numbers (``tests/test_runner.py``):
   without Python, valid up to a sample index. A re-planning controller (MPC)
   returns one law per plan; a feedback law returns one law for the whole run.
 
-Both paths evaluate the same scalar law functions of :mod:`controllers.laws`.
+Both paths evaluate the same scalar law functions of :mod:`graspsim.controllers.laws`.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class CompiledLaw:
     """
 
     kind: int
-    """Which law of :mod:`controllers.laws` (``TABLE``, ``PID``, ``FLDB``...)."""
+    """Which law of :mod:`graspsim.controllers.laws` (``TABLE``, ``PID``, ``FLDB``...)."""
     params: np.ndarray
     """Fixed parameters, float64 (gains, model constants)."""
     state: np.ndarray
@@ -105,4 +105,4 @@ def _load_all() -> None:
     import importlib
 
     for mod in ("feedforward", "pid", "fldb", "olopt", "mpc"):
-        importlib.import_module(f"controllers.{mod}")
+        importlib.import_module(f"graspsim.controllers.{mod}")

@@ -2,7 +2,7 @@
 
 Model, discretised at the sample period dt (the control is held over it):
 
-* mean: one classical RK4 step of Eq. 3 (:func:`graspsim.plants.ode.rk4_step`, the
+* mean: one classical RK4 step of Eq. 3 (:func:`graspsim.integrator.rk4_step`, the
   plant's own integrator) under the commanded force, limited to +-peak force;
 * covariance: P <- F P F^T + Q with F = I + A dt + (A dt)^2 / 2 the transition of the
   linearisation A(x1) = [[0, 1], [-k(x1)/m, -d/m]], k = alpha beta exp(beta x1)
@@ -26,7 +26,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from graspsim.errors import require_nonnegative, require_positive
-from graspsim.plants.ode import rk4_step
+from graspsim.integrator import rk4_step
 from graspsim.tissue import tissue_stiffness
 
 N_STATE = 5

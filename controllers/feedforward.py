@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers import laws
-from controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers import laws
+from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.tissue import inverse_dynamics
 
 

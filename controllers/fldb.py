@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controllers import laws
-from controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers import laws
+from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.errors import ConfigError, require_positive
 
 

@@ -10,17 +10,17 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from controllers.estimators import ekf_correct, ekf_predict
+from graspsim.controllers.estimators import ekf_correct, ekf_predict
 from graspsim.tissue import inverse_dynamics
 
 TABLE = 0
 """u_k = table[k, 0]: feedforward, optimal open loop, one MPC plan."""
 PID = 1
-"""PID on the position error (:mod:`controllers.pid`)."""
+"""PID on the position error (:mod:`graspsim.controllers.pid`)."""
 FLDB = 2
-"""Feedback linearization + deadbeat, Eq. 8 (:mod:`controllers.fldb`)."""
+"""Feedback linearization + deadbeat, Eq. 8 (:mod:`graspsim.controllers.fldb`)."""
 TABLE_EKF = 3
-"""u_k = table[k, 0] while an EKF (:mod:`controllers.estimators`) tracks the state: MPC with estimator="ekf"."""
+"""u_k = table[k, 0] while an EKF (:mod:`graspsim.controllers.estimators`) tracks the state: MPC with estimator="ekf"."""
 
 
 @register_jitable(inline="always")
@@ -31,7 +31,7 @@ def table_law(params, state, row, y1, y2):
 
 @register_jitable(inline="always")
 def pid_law(params, state, row, y1, y2):
-    """PID on the position error; see :mod:`controllers.pid` for params and state layout.
+    """PID on the position error; see :mod:`graspsim.controllers.pid` for params and state layout.
 
     params = (Kp, Ki, Kd, dt, derivative_mode, filter_alpha, anti_windup, u_max, 1/dt)
     state  = (integral, previous y1, filtered derivative, started)
@@ -74,7 +74,7 @@ def fldb_law(params, state, row, y1, y2):
 def table_ekf_law(params, state, row, y1, y2):
     """The planned force, with the EKF corrected by y1 and predicted under that force.
 
-    params, state: the filter's arrays of :mod:`controllers.estimators`.
+    params, state: the filter's arrays of :mod:`graspsim.controllers.estimators`.
     """
     ekf_correct(params, state, y1)
     u = row[0]

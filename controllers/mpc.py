@@ -4,7 +4,7 @@ At each re-plan time t_c (every ``applied_horizon`` t_a seconds, from t = 0) the
 controller solves the problem of Sec. IV-C over [t_c, t_c + t_p]
 (``prediction_horizon``) from the current state estimate, with a floating final
 state (optionally a terminal cost Phi, Eq. 24), by the collocation of
-:mod:`controllers.transcription`. The first t_a of the plan is applied by
+:mod:`graspsim.controllers.transcription`. The first t_a of the plan is applied by
 holding each interval's force over its samples; then it re-plans. The paper
 takes t_p = t_a = 1 s (Sec. V). Beyond t_f the reference holds its last value
 (rest at 0).
@@ -40,7 +40,7 @@ against the other controllers matches the paper's in all four conditions:
 
 * ``"measurement"``: the measured (position, velocity) y_k (needs the
   ``position_velocity`` measurement convention);
-* ``"ekf"``: the extended Kalman filter of :mod:`controllers.estimators` on the
+* ``"ekf"``: the extended Kalman filter of :mod:`graspsim.controllers.estimators` on the
   position alone; it runs at every sample in both loops through the law
   :data:`controllers.laws.TABLE_EKF`, and at a re-plan sample the plan starts from
   its corrected estimate x_hat_{k|k}.
@@ -55,10 +55,10 @@ from typing import Any
 
 import numpy as np
 
-from controllers import laws
-from controllers.base import CompiledLaw, Controller, register
-from controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
-from controllers.transcription import SOLVERS, TranscriptionOptions, problem, samples_per_interval
+from graspsim.controllers import laws
+from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
+from graspsim.controllers.transcription import SOLVERS, TranscriptionOptions, problem, samples_per_interval
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 ESTIMATORS = ("measurement", "ekf")

@@ -1,7 +1,7 @@
 """Optimal open-loop control (OLOPT, Sec. IV-C, Eq. 12-23) and its Pontryagin cross-checks.
 
 :class:`OptimalOpenLoop` solves min J over [0, t_f] with x(0) = x(t_f) = 0 (Eq. 18)
-by the direct collocation of :mod:`controllers.transcription` (input unconstrained
+by the direct collocation of :mod:`graspsim.controllers.transcription` (input unconstrained
 by default, as in the paper) and applies the solution as a table: each control
 value is held over the samples of its interval. Solutions are cached by their
 inputs (in memory, and optionally as ``.npz`` files in ``cache_dir``), so a sweep
@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controllers import laws
-from controllers.base import CompiledLaw, Controller, register
-from controllers.transcription import (
+from graspsim.controllers import laws
+from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.transcription import (
     CollocationSolution,
     TranscriptionOptions,
     problem,
@@ -71,7 +71,7 @@ class OptimalOpenLoop(Controller):
 
     Args:
         control_interval: h, the hold time of each optimal force value, in [s] (default 10 ms).
-        degree, scheme: collocation (see :mod:`controllers.transcription`).
+        degree, scheme: collocation (see :mod:`graspsim.controllers.transcription`).
         input_limit: |u| <= input_limit [N] in the optimisation, or None (paper: unconstrained).
         tol, max_iter: IPOPT settings.
         cache_dir: directory for ``.npz`` solution files, or None for the in-memory cache only.

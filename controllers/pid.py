@@ -1,7 +1,7 @@
 """PID on the position error, Sec. IV-A: u = Kp e + Ki int e dt + Kd e', e = x1r - y1.
 
 The paper's gains (Sec. V) are Kp = 720, Ki = 3100, Kd = 8, found there by particle
-swarm tuning (:mod:`controllers.pso`). The law itself is :func:`controllers.laws.pid_law`;
+swarm tuning (:mod:`graspsim.controllers.pso`). The law itself is :func:`controllers.laws.pid_law`;
 the plain path (:meth:`PID.act`) and the compiled loop evaluate it on the same
 ``params``/``state`` arrays, so both paths give the same numbers.
 
@@ -26,8 +26,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controllers import laws
-from controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers import laws
+from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 DERIVATIVES = ("velocity", "difference")

@@ -328,7 +328,7 @@ class PIDCost:
         self.n_diverged = 0
 
     def _run(self, kp: float, ki: float, kd: float) -> float:
-        from controllers.pid import PID, PIDGains
+        from graspsim.controllers.pid import PID, PIDGains
         from graspsim.runner import run
 
         ctrl = PID(gains=PIDGains(float(kp), float(ki), float(kd)), options=self.pid_options)
@@ -390,7 +390,7 @@ def tune_pid(
     sc = _tuning_scenario(scenario, noise, noise_seed, sample_period)
     cost = PIDCost(sc, backend=backend, pid_options=pid_options, workers=workers)
     best, trace = minimize(cost, bounds, rng=rng, n_particles=n_particles, iterations=iterations, options=options)
-    from controllers.pid import PIDGains
+    from graspsim.controllers.pid import PIDGains
 
     return TuningResult(
         method="pso",
@@ -434,7 +434,7 @@ def grid_search_pid(
     cost = PIDCost(sc, backend=backend, pid_options=pid_options, workers=workers)
     f = cost(grid)
     i = int(np.argmin(f))
-    from controllers.pid import PIDGains
+    from graspsim.controllers.pid import PIDGains
 
     return TuningResult(
         method="grid",

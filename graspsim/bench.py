@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from controllers import make
+from graspsim.controllers import make
 from graspsim.experiments.outputs import versions
 from graspsim.experiments.sweep import ControllerSpec, run_seeds
 from graspsim.presets import Scenario
@@ -83,7 +83,7 @@ def mujoco_step_floor(scenario: Scenario) -> float:
     from graspsim.plants.mujoco import load_model
     from graspsim.fastloop import mujoco_segment
     from graspsim.plants.native import mj_step_address
-    from controllers import laws
+    from graspsim.controllers import laws
 
     if callbacks.installed() is not None:
         return float("nan")
@@ -124,7 +124,7 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
 
     The warm figures are the run's own solves (MPC's default solver, warm-started). The cold
     baseline re-solves every ``cold_every``-th recorded problem (same x0, reference window and
-    terminal data) with IPOPT from the reference guess (:meth:`controllers.mpc.MPC.resolve`);
+    terminal data) with IPOPT from the reference guess (:meth:`graspsim.controllers.mpc.MPC.resolve`);
     ``cost_rel_diff`` is the largest |J_warm - J_ipopt| / |J_ipopt| over them and
     ``plan_max_abs_diff_N`` the largest difference of their planned forces.
     """

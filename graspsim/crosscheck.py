@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers import make
+from graspsim.controllers import make
 from graspsim.presets import Scenario
 from graspsim.runner import run
 

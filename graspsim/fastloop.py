@@ -3,47 +3,25 @@
 One loop body (:func:`_make_segment`) is compiled once per plant: for the ODE
 with :func:`graspsim.plants.ode.ode_sample_step`, for MuJoCo with
 :func:`graspsim.plants.native.mujoco_sample_step`. Both call the same law
-functions as the plain loop of :mod:`graspsim.runner` (:mod:`controllers.laws`),
+functions as the plain loop of :mod:`graspsim.runner` (:mod:`graspsim.controllers.laws`),
 so the two paths compute the same numbers; ``tests/test_runner.py`` checks it.
 The loops release the GIL (``nogil``), so runs in threads run in parallel.
 """
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
 import numpy as np
 from numba import njit
 
-from controllers.laws import evaluate
+from graspsim import jitcache
+from graspsim.controllers.laws import evaluate
 from graspsim.plants.ode import ode_sample_step
 
 OK = -1
 """Status of a segment that ran to its end."""
 
 
-def _drop_stale_cache() -> None:
-    """numba's cache checks only this file's timestamp, not the laws and plants compiled into the
-    loop: drop the cached loop when any of their sources changed since it was built."""
-    here = Path(__file__).resolve()
-    deps = [here, *(here.parent / p for p in ("tissue.py", "plants/ode.py", "plants/native.py")),
-            here.parents[1] / "controllers" / "laws.py", here.parents[1] / "controllers" / "estimators.py"]
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in deps if p.exists())).hexdigest()
-    cache = here.parent / "__pycache__"
-    stamp = cache / "fastloop.deps"
-    try:
-        if stamp.exists() and stamp.read_text() == digest:
-            return
-        for f in cache.glob("fastloop.*.nb[ic]"):
-            f.unlink()
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:  # a read-only install: numba then falls back to compiling in memory
-        pass
-
-
-_drop_stale_cache()
+jitcache.install()  # compiled loops cached in the user cache directory, keyed by their sources
 
 
 def _make_segment(sample_step):
@@ -88,3 +66,12 @@ def mujoco_segment():
 
 
 _mujoco_segment = None
+
+
+def segment_for(kind: str):
+    """The compiled loop for a plant's sample step (:meth:`PlantBackend.compiled_step`)."""
+    if kind == "ode":
+        return ode_segment
+    if kind == "mujoco":
+        return mujoco_segment()
+    raise ValueError(f"unknown compiled plant step {kind!r}; allowed: 'ode', 'mujoco'")

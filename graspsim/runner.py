@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import Controller
+from graspsim.controllers.base import Controller
 from graspsim.cost import Cost, quadratic_cost
 from graspsim.errors import ConfigError, SimulationDiverged
-from graspsim.fastloop import OK
+from graspsim.fastloop import OK, segment_for
 from graspsim.noise import NoiseDraw, draw_noise
 from graspsim.plants import PlantBackend, make_plant
 from graspsim.presets import Scenario
@@ -191,7 +191,8 @@ def _run_plain(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, 
 
 def _run_fast(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, ys, us, uas):
     n = us.shape[0]
-    segment, plant_tuple, x = plant.fast_segment()
+    kind, plant_tuple, x = plant.compiled_step()
+    segment = segment_for(kind)
     k = 0
     while k < n:
         y = _measure(x, noise, k, measure_velocity)

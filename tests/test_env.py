@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from controllers import make
+from graspsim.controllers import make
 from graspsim.plants import make_plant
 from graspsim.plants.env import grasp_environment
 from graspsim.presets import Conventions, Scenario

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers import laws, make
-from controllers.estimators import EKFSettings, ExtendedKalmanFilter, ekf_predict, initial_state
+from graspsim.controllers import laws, make
+from graspsim.controllers.estimators import EKFSettings, ExtendedKalmanFilter, ekf_predict, initial_state
 from graspsim.errors import ConfigError
-from graspsim.plants.ode import rk4_step
+from graspsim.integrator import rk4_step
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers import make
-from controllers.transcription import CollocationProblem, TranscriptionOptions
+from graspsim.controllers import make
+from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions
 from graspsim.errors import ConfigError, SolverError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec

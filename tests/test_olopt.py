@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers import make
-from controllers.olopt import clear_cache, pontryagin_residual, solve_open_loop, solve_pontryagin_bvp
-from controllers.transcription import TranscriptionOptions
+from graspsim.controllers import make
+from graspsim.controllers.olopt import clear_cache, pontryagin_residual, solve_open_loop, solve_pontryagin_bvp
+from graspsim.controllers.transcription import TranscriptionOptions
 from graspsim.errors import SolverError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec

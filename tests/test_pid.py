@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controllers import laws
-from controllers.base import make
-from controllers.pid import PID, PIDGains, PIDOptions
+from graspsim.controllers import laws
+from graspsim.controllers.base import make
+from graspsim.controllers.pid import PID, PIDGains, PIDOptions
 from graspsim.errors import ConfigError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec

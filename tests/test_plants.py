@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from controllers import make
+from graspsim.controllers import make
 from graspsim import tissue
 from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
 from graspsim.errors import ConfigError, GraspsimError

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.pso import (
+from graspsim.controllers.pso import (
     PSOOptions,
     Status,
     compare_pso_grid,
@@ -162,7 +162,7 @@ def test_grid_search_tiny_budget_and_compare():
 def test_diverging_candidates_cost_inf():
     """Kd = 0 with a large Ki is unstable on this plant (Routh: (d+Kd)(k+Kp) < m Ki):
     the run diverges and the candidate costs +inf, never NaN."""
-    from controllers.pso import PIDCost, _tuning_scenario
+    from graspsim.controllers.pso import PIDCost, _tuning_scenario
 
     sc = _tuning_scenario(Scenario(), (1.0, 1.0), 0, 1e-3)
     cost = PIDCost(sc)

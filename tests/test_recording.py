@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from controllers import make  # noqa: E402
+from graspsim.controllers import make  # noqa: E402
 from graspsim.presets import Conventions, Scenario  # noqa: E402
 from graspsim.reference import ReferenceSpec  # noqa: E402
 from graspsim.runner import run  # noqa: E402

@@ -67,7 +67,7 @@ SHORT = ["--hold-start", "0.5", "--hold-end", "1.0", "--ramp-down-end", "1.5", "
 
 def test_reproduce_command_end_to_end(tmp_path):
     """A 2-s grasp at 1 ms, 2 seeds, a 2 x 2 map: every output file, both conventions, the recording."""
-    from controllers import available
+    from graspsim.controllers import available
 
     names = [n for n in ("pid", "fldb", "feedforward") if n in available()]
     out, rrd = tmp_path / "rep", tmp_path / "rep.rrd"
@@ -99,7 +99,7 @@ def test_reproduce_command_end_to_end(tmp_path):
 
 def test_mpc_study_command(tmp_path):
     """Two (t_p, t_a) pairs on a 2-s grasp at 1 ms: the table, solve times from MPC's info, the claims."""
-    from controllers import available
+    from graspsim.controllers import available
 
     if "mpc" not in available():
         pytest.skip("the mpc controller is not available")

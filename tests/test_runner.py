@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from controllers import make
-from controllers.base import CompiledLaw, Controller
-from controllers import laws
+from graspsim.controllers import make
+from graspsim.controllers.base import CompiledLaw, Controller
+from graspsim.controllers import laws
 from graspsim.errors import SimulationDiverged
 from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run

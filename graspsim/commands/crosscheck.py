@@ -19,7 +19,7 @@ def add_parser(sub):
 
 
 def main(args) -> int:
-    from controllers import available
+    from graspsim.controllers import available
     from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
     from graspsim.errors import ConfigError
 

@@ -69,7 +69,7 @@ def write_trajectory(path: Path, r) -> None:
 
 
 def main(args) -> int:
-    from controllers import available, make
+    from graspsim.controllers import available, make
     from graspsim.errors import ConfigError
     from graspsim.plants import BACKENDS
     from graspsim.runner import run

@@ -37,7 +37,7 @@ def add_parser(sub):
 
 
 def main(args) -> int:
-    from controllers.pso import compare_pso_grid, tune_pid
+    from graspsim.controllers.pso import compare_pso_grid, tune_pid
     from graspsim.errors import ConfigError
 
     for name in ("kp", "ki", "kd"):

@@ -3,7 +3,7 @@
 The paper says that enlarging t_p brings MPC towards the optimal open loop,
 and that shrinking t_a (re-planning more often) strengthens the feedback and
 so the resistance to noise, at the price of more computation. This sweeps
-``controllers.make("mpc", prediction_horizon=t_p, applied_horizon=t_a)`` over a
+``graspsim.controllers.make("mpc", prediction_horizon=t_p, applied_horizon=t_a)`` over a
 grid of (t_p, t_a) under each noise condition, N seeds each, with the optimal
 open loop (``olopt``) as the reference, and records the solve wall times MPC
 reports (``info()["solves"]``) as the price.

@@ -17,7 +17,7 @@ Executors (same task function, same results):
 
 * :class:`LocalExecutor`: in this process (1 worker) or a ``spawn`` process pool;
 * :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address. The
-  workers must be able to import ``graspsim`` and ``controllers``.
+  workers must be able to import ``graspsim``.
 
 :func:`execute` sends the tasks not yet in the store, and commits each task's
 rows as it finishes; killed at any moment and run again, it redoes only the
@@ -78,16 +78,17 @@ def code_version() -> str:
         import hashlib
         from pathlib import Path
 
-        import controllers
         import graspsim
+        import graspsim.controllers
+        from graspsim.plants.mujoco import default_mjcf
 
         root = Path(graspsim.__file__).resolve().parent
         not_numbers = {"cli.py", "bench.py", "__main__.py"}  # do not change a run's numbers
         files = [f for f in sorted(root.glob("*.py")) if f.name not in not_numbers]
         files += sorted((root / "plants").glob("*.py"))
         files += [root / "experiments" / "sweep.py"]  # decides what a stored record holds
-        files += sorted(Path(controllers.__file__).resolve().parent.glob("*.py"))
-        files += sorted(root.parent.glob("mjcf/*.xml"))
+        files += sorted(Path(graspsim.controllers.__file__).resolve().parent.glob("*.py"))
+        files += [default_mjcf()]
         h = hashlib.sha256()
         for f in files:
             h.update(f.name.encode())
@@ -101,7 +102,7 @@ class ControllerSpec:
     """A controller by registry name, with constructor options and a label for tables."""
 
     name: str
-    """Registry name (:func:`controllers.make`)."""
+    """Registry name (:func:`graspsim.controllers.make`)."""
     options: tuple[tuple[str, Any], ...] = ()
     """Constructor keyword options, as sorted (name, value) pairs of JSON values."""
     label: str = ""
@@ -117,7 +118,7 @@ class ControllerSpec:
         return cls(name, tuple(options.items()), label)
 
     def make(self):
-        from controllers import make
+        from graspsim.controllers import make
 
         return make(self.name, **dict(self.options))
 
@@ -149,7 +150,7 @@ class Task:
 
 def check_controllers(specs: Sequence[ControllerSpec], field: str = "--controllers") -> None:
     """Refuse a controller the registry does not have."""
-    from controllers import available
+    from graspsim.controllers import available
 
     have = available()
     for s in specs:

@@ -30,8 +30,10 @@ class PlantBackend(abc.ABC):
         """(x1 [m], x2 [m/s]) now, a new array."""
 
     @abc.abstractmethod
-    def fast_segment(self):
-        """The compiled segment kernel of :mod:`graspsim.fastloop` and its plant tuple."""
+    def compiled_step(self):
+        """``(kind, plant, x)`` for the compiled loop: which sample step of :mod:`graspsim.fastloop`
+        drives this plant (``"ode"`` or ``"mujoco"``), its argument tuple, and the state array
+        (2,) that the loop advances in place."""
 
     def close(self) -> None:
         """Release what the plant holds (callbacks, models)."""

@@ -26,7 +26,7 @@ from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError
 from graspsim.noise import draw_noise
 from graspsim.plants import callbacks
-from graspsim.plants.mujoco import DEFAULT_MJCF, grasper_xml
+from graspsim.plants.mujoco import default_mjcf, grasper_xml
 from graspsim.plants.native import TAG
 
 
@@ -85,7 +85,7 @@ def grasp_environment(scenario, *, mjcf_path=None, tissue_callback: str = "nativ
     try:
         physics = dm_mujoco.Physics.from_xml_string(xml)
     except Exception as exc:  # dm_control wraps MuJoCo's compile error in its own type
-        raise ConfigError("mjcf", str(mjcf_path or DEFAULT_MJCF), f"allowed: a model MuJoCo compiles ({exc})") from None
+        raise ConfigError("mjcf", str(mjcf_path or default_mjcf()), f"allowed: a model MuJoCo compiles ({exc})") from None
     callbacks.acquire(tissue_callback)
     env = _Environment(
         physics,

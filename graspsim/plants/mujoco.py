@@ -13,6 +13,7 @@ every stage and matches the RK4 ODE to round-off.
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -23,8 +24,9 @@ from graspsim.plants import callbacks
 from graspsim.plants.base import PlantBackend
 from graspsim.plants.native import TAG, mj_step_address
 
-DEFAULT_MJCF = Path(__file__).resolve().parents[2] / "mjcf" / "grasper.xml"
-"""The grasper model shipped with graspsim."""
+def default_mjcf() -> Path:
+    """The grasper model shipped with graspsim (package data of ``graspsim.mjcf``)."""
+    return Path(str(resources.files("graspsim.mjcf").joinpath("grasper.xml")))
 
 
 def grasper_xml(scenario, mjcf_path: str | Path | None = None) -> str:
@@ -33,7 +35,7 @@ def grasper_xml(scenario, mjcf_path: str | Path | None = None) -> str:
     os.environ.setdefault("MUJOCO_GL", "disable")
     from dm_control import mjcf
 
-    path = Path(mjcf_path) if mjcf_path is not None else DEFAULT_MJCF
+    path = Path(mjcf_path) if mjcf_path is not None else default_mjcf()
     if not path.is_file():
         raise ConfigError("mjcf", str(path), "allowed: the path of an existing MJCF file")
     try:
@@ -70,7 +72,7 @@ def load_model(scenario, mjcf_path: str | Path | None = None) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise ConfigError("mjcf", str(mjcf_path or DEFAULT_MJCF), f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
+        raise ConfigError("mjcf", str(mjcf_path or default_mjcf()), f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
 
 
 def _first_line(exc: Exception) -> str:
@@ -114,14 +116,12 @@ class MujocoPlant(PlantBackend):
     def state(self) -> np.ndarray:
         return np.array([self.data.qpos[0], self.data.qvel[0]])
 
-    def fast_segment(self):
-        from graspsim.fastloop import mujoco_segment
-
+    def compiled_step(self):
         d = self.data
         plant = (mj_step_address(), self.model._address, d._address, d.ctrl, d.qpos, d.qvel,
                  d.actuator_force, self.substeps)
         self._x[:] = self.state
-        return mujoco_segment(), plant, self._x
+        return "mujoco", plant, self._x
 
     def close(self) -> None:
         if getattr(self, "_open", False):

@@ -1,0 +1,89 @@
+"""Where numba keeps graspsim's compiled loops: a user cache directory, never the installed package.
+
+numba's own cache sits beside the source (``__pycache__``) and checks only the timestamp of the
+file that defines a function, not the laws and plants compiled into it. Here the cache of every
+graspsim function lives in ``<cache root>/numba/<digest>``, where the digest covers every source
+file that compiled code may inline (this package's modules, its plants and its controllers) and
+the numba version. A changed source is a new directory, so nothing is ever deleted or overwritten
+in place: two processes starting at once at most compile the same loop twice, and numba writes
+each cache file under a temporary name and renames it into place.
+
+The cache root is ``$GRASPSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/graspsim``, else
+``~/.cache/graspsim``. If it cannot be written, numba compiles in memory (no cache).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import numba
+from numba.core.caching import CacheImpl, UserProvidedCacheLocator
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def cache_root() -> Path:
+    """The user cache directory of graspsim (see the module docstring)."""
+    env = os.environ.get("GRASPSIM_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "graspsim"
+
+
+@lru_cache(maxsize=1)
+def _source_dirs() -> tuple[Path, ...]:
+    """graspsim's own folders of Python source (``graspsim.controllers`` may live elsewhere)."""
+    import importlib.util
+
+    ctrl = Path(importlib.util.find_spec("graspsim.controllers").origin).resolve().parent
+    return (_PACKAGE, _PACKAGE / "plants", ctrl)
+
+
+def _compiled_sources() -> list[Path]:
+    """Every file whose code a compiled graspsim loop may contain."""
+    return [f for d in _source_dirs() for f in sorted(d.glob("*.py"))]
+
+
+@lru_cache(maxsize=1)
+def source_digest() -> str:
+    """sha256 of the compiled sources and the numba version (16 hex digits)."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for f in _compiled_sources():
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def numba_cache_dir() -> Path:
+    """The directory of this source version's compiled loops."""
+    return cache_root() / "numba" / source_digest()
+
+
+class _GraspsimCacheLocator(UserProvidedCacheLocator):
+    """numba cache locator for functions defined in graspsim's own files."""
+
+    def __init__(self, py_func, py_file):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = str(numba_cache_dir() / self.get_suitable_cache_subpath(py_file))
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if Path(py_file).resolve().parent not in _source_dirs():
+            return None
+        self = cls(py_func, py_file)
+        try:
+            self.ensure_cache_path()
+        except OSError:
+            return None  # not writable: numba compiles in memory
+        return self
+
+
+def install() -> None:
+    """Put graspsim's locator first in numba's list (idempotent); call before ``njit(cache=True)``."""
+    if _GraspsimCacheLocator not in CacheImpl._locator_classes:
+        CacheImpl._locator_classes.insert(0, _GraspsimCacheLocator)
