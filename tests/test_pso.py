@@ -1,4 +1,4 @@
-"""PSO (controllers/pso.py): known minima, determinism, bounds, failures; PID tuning on tiny budgets."""
+"""PSO (controllers/pso.py, graspsim/tuning.py): known minima, determinism, bounds, failures; PID tuning on tiny budgets."""
 
 from __future__ import annotations
 
@@ -7,14 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from graspsim.controllers.pso import (
-    PSOOptions,
-    Status,
-    compare_pso_grid,
-    grid_search_pid,
-    minimize,
-    tune_pid,
-)
+from graspsim.controllers.pso import PSOOptions, Status, minimize
+from graspsim.tuning import compare_pso_grid, grid_search_pid, tune_pid
 from graspsim.errors import ConfigError
 from graspsim.presets import Scenario
 
@@ -162,7 +156,7 @@ def test_grid_search_tiny_budget_and_compare():
 def test_diverging_candidates_cost_inf():
     """Kd = 0 with a large Ki is unstable on this plant (Routh: (d+Kd)(k+Kp) < m Ki):
     the run diverges and the candidate costs +inf, never NaN."""
-    from graspsim.controllers.pso import PIDCost, _tuning_scenario
+    from graspsim.tuning import PIDCost, _tuning_scenario
 
     sc = _tuning_scenario(Scenario(), (1.0, 1.0), 0, 1e-3)
     cost = PIDCost(sc)

@@ -37,7 +37,7 @@ def add_parser(sub):
 
 
 def main(args) -> int:
-    from graspsim.controllers.pso import compare_pso_grid, tune_pid
+    from graspsim.tuning import compare_pso_grid, tune_pid
     from graspsim.errors import ConfigError
 
     for name in ("kp", "ki", "kd"):
