@@ -1,0 +1,223 @@
+"""The n-state plant x' = F(x, u; tissue) for any tissue model, in numpy, CasADi and numba.
+
+State ``x = (p, v, z_1, ..., z_n)`` (n = ``tissue.n_internal``): jaw position p [m],
+velocity v [m/s] and the model's internal states. The rates are
+
+    p'   = v
+    v'   = (u - d v - F(p, v, z)) / m                                     (Eq. 1-3)
+    z_i' = internal_rate_i(p, v, z)
+
+where F and internal_rate are the model's scalar functions (:mod:`graspsim.tissues.base`).
+The jaw's mass m [kg] and damping d [kg/s] are the jaw's, not the tissue's, and are
+passed apart from the tissue record (``graspsim.params.TissueParams`` holds them today).
+
+* :func:`dynamics` evaluates the scalar functions on numpy values (a state of shape
+  (nx,) or (nx, N));
+* :func:`casadi_dynamics` evaluates the same functions on CasADi ``SX`` symbols;
+* :func:`kernels` compiles them with numba into an in-place rate function and the
+  classical RK4 step over the n-state plant (``work`` is caller-owned scratch, so the
+  step allocates nothing); :func:`simulate` runs a force history with it.
+
+On the ``exponential`` model all three reproduce :func:`graspsim.tissue.dynamics` and
+:func:`graspsim.integrator.rk4_step` bit for bit (``tests/test_tissues.py``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Callable, NamedTuple
+
+import numpy as np
+from numba import njit
+from numba.extending import register_jitable
+
+from graspsim.errors import ConfigError
+from graspsim.tissues import get, model_of
+from graspsim.tissues.base import TissueModel, TissueRecord, jaw_acceleration
+
+
+def n_states(tissue: TissueRecord) -> int:
+    """Plant state dimension 2 + n_internal."""
+    return 2 + tissue.n_internal
+
+
+def _check_state(x: np.ndarray, tissue: TissueRecord) -> None:
+    if x.shape[0] != n_states(tissue):
+        raise ConfigError("x", tuple(x.shape), f"allowed: {n_states(tissue)} state rows for {tissue.model}")
+
+
+# ----------------------------------------------------------------------------- numpy
+
+
+def force(x, tissue: TissueRecord):
+    """Tissue force F(p, v, z) [N] at state ``x`` of shape (nx,) or (nx, N)."""
+    x = np.asarray(x, dtype=float)
+    _check_state(x, tissue)
+    return model_of(tissue).force(x[0], x[1], x[2:], tissue.packed())
+
+
+def dynamics(x, u, tissue: TissueRecord, *, mass: float, damping: float) -> np.ndarray:
+    """x' = F(x, u; tissue) for numpy: ``x`` of shape (nx,) or (nx, N), returns the same shape.
+
+    Args:
+        x: plant state (p [m], v [m/s], z_1..z_n).
+        u: actuator force [N], a scalar or shape (N,).
+        tissue: the tissue's parameter record.
+        mass: jaw mass m [kg].
+        damping: jaw damping d [kg/s].
+    """
+    x = np.asarray(x, dtype=float)
+    _check_state(x, tissue)
+    model, prm = model_of(tissue), tissue.packed()
+    p, v, z = x[0], x[1], x[2:]
+    f = model.force(p, v, z, prm)
+    rows = [v, jaw_acceleration(v, u, f, mass, damping)]
+    rows += [model.internal_rate(i, p, v, z, prm) for i in range(tissue.n_internal)]
+    return np.stack(np.broadcast_arrays(*rows))
+
+
+# ----------------------------------------------------------------------------- CasADi
+
+
+def casadi_dynamics(tissue: TissueRecord, *, mass: float, damping: float):
+    """The same x' as a CasADi ``Function('f', [x(nx), u(1)], [xdot(nx)])`` of the model's own functions."""
+    import casadi as ca
+
+    model, prm, nx = model_of(tissue), tissue.packed(), n_states(tissue)
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u")
+    p, v, z = x[0], x[1], x[2:]
+    with warnings.catch_warnings():
+        # np.exp on a symbol follows CasADi's "legacy" rule: casadi.exp of the symbol (as tissue.py)
+        warnings.simplefilter("ignore", FutureWarning)
+        f = model.force(p, v, z, prm)
+        rows = [v, jaw_acceleration(v, u, f, mass, damping)]
+        rows += [model.internal_rate(i, p, v, z, prm) for i in range(tissue.n_internal)]
+    return ca.Function("f", [x, u], [ca.vertcat(*rows)], ["x", "u"], ["xdot"])
+
+
+def casadi_force(tissue: TissueRecord):
+    """The tissue force as ``Function('force', [x(nx)], [F])``."""
+    import casadi as ca
+
+    model, prm = model_of(tissue), tissue.packed()
+    x = ca.SX.sym("x", n_states(tissue))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        f = model.force(x[0], x[1], x[2:], prm)
+    return ca.Function("force", [x], [f], ["x"], ["F"])
+
+
+# ----------------------------------------------------------------------------- numba
+
+
+class Kernels(NamedTuple):
+    """The compiled n-state plant of one model.
+
+    ``rates`` and ``rk4_step`` are ``register_jitable`` (for other compiled code, e.g. a
+    closed loop); ``rates_njit`` and ``simulate_njit`` are ``njit`` entry points for Python.
+    """
+
+    rates: Callable
+    """``rates(x, u, mass, damping, prm, out)``: writes x' into ``out`` (nx,)."""
+    rk4_step: Callable
+    """``rk4_step(x, u, h, mass, damping, prm, work)``: one RK4 step of length h [s] in place;
+    ``work`` is (5, nx) scratch. The force ``u`` [N] is held over the step."""
+    rates_njit: Callable
+    """``rates_njit(x, u, mass, damping, prm) -> x'`` (allocates its result)."""
+    simulate_njit: Callable
+    """``simulate_njit(x0, forces, h, substeps, mass, damping, prm) -> xs (N+1, nx)``."""
+
+
+def _make_kernels(force_fn, rate_fn) -> Kernels:
+    @register_jitable(inline="always")
+    def rates(x, u, mass, damping, prm, out):
+        p = x[0]
+        v = x[1]
+        z = x[2:]
+        out[0] = v
+        out[1] = jaw_acceleration(v, u, force_fn(p, v, z, prm), mass, damping)
+        for i in range(x.shape[0] - 2):
+            out[2 + i] = rate_fn(i, p, v, z, prm)
+
+    @register_jitable(inline="always")
+    def rk4_step(x, u, h, mass, damping, prm, work):
+        nx = x.shape[0]
+        k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+        # the stages in the order and the arithmetic of graspsim.integrator.rk4_step
+        rates(x, u, mass, damping, prm, k1)
+        for j in range(nx):
+            xs[j] = x[j] + 0.5 * h * k1[j]
+        rates(xs, u, mass, damping, prm, k2)
+        for j in range(nx):
+            xs[j] = x[j] + 0.5 * h * k2[j]
+        rates(xs, u, mass, damping, prm, k3)
+        for j in range(nx):
+            xs[j] = x[j] + h * k3[j]
+        rates(xs, u, mass, damping, prm, k4)
+        for j in range(nx):
+            x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+    @njit
+    def rates_njit(x, u, mass, damping, prm):
+        out = np.empty_like(x)
+        rates(x, u, mass, damping, prm, out)
+        return out
+
+    @njit
+    def simulate_njit(x0, forces, h, substeps, mass, damping, prm):
+        nx = x0.shape[0]
+        xs = np.empty((forces.shape[0] + 1, nx))
+        x = x0.copy()
+        work = np.empty((5, nx))
+        xs[0] = x
+        for k in range(forces.shape[0]):
+            for _ in range(substeps):
+                rk4_step(x, forces[k], h, mass, damping, prm, work)
+            xs[k + 1] = x
+        return xs
+
+    return Kernels(rates, rk4_step, rates_njit, simulate_njit)
+
+
+_KERNELS: dict[str, Kernels] = {}
+
+
+def kernels(model: TissueModel | str) -> Kernels:
+    """The compiled plant of ``model`` (a registry entry or its name), built once per process."""
+    model = get(model) if isinstance(model, str) else model
+    if model.name not in _KERNELS:
+        _KERNELS[model.name] = _make_kernels(model.force, model.internal_rate)
+    return _KERNELS[model.name]
+
+
+def simulate(
+    tissue: TissueRecord,
+    forces,
+    *,
+    h: float,
+    mass: float,
+    damping: float,
+    x0=None,
+    substeps: int = 1,
+) -> np.ndarray:
+    """RK4 of the n-state plant under a force history held over each sample.
+
+    Args:
+        tissue: the tissue's parameter record.
+        forces: (N,) actuator force [N] of each sample, held over its ``substeps`` RK4 steps.
+        h: RK4 step [s]; a sample lasts ``substeps * h``.
+        mass: jaw mass m [kg].
+        damping: jaw damping d [kg/s].
+        x0: (nx,) initial state; default the tissue at rest at p = 0.
+        substeps: RK4 steps per sample.
+
+    Returns:
+        (N+1, nx) states at the sample instants, the first being ``x0``.
+    """
+    x0 = tissue.rest_state() if x0 is None else np.asarray(x0, dtype=float)
+    _check_state(x0, tissue)
+    k = kernels(model_of(tissue))
+    return k.simulate_njit(np.ascontiguousarray(x0, dtype=np.float64),
+                           np.ascontiguousarray(forces, dtype=np.float64),
+                           float(h), int(substeps), float(mass), float(damping), tissue.packed())
