@@ -67,7 +67,9 @@ def test_registry_holds_the_four_models_with_their_state_counts():
         rec = tissues.make(name)
         assert tissues.model_of(rec) is tissues.get(name)
         assert rec.to_dict()["model"] == name
-        np.testing.assert_array_equal(rec.rest_state(0.01), np.r_[0.01, 0.0, np.zeros(rec.n_internal)])
+        np.testing.assert_array_equal(
+            rec.rest_state(0.01), np.r_[0.01, 0.0, np.zeros(rec.n_internal)]
+        )
 
 
 def test_exponential_defaults_are_the_papers_liver():
@@ -109,7 +111,9 @@ def test_documented_defaults_follow_from_their_sources():
         ("kelvin-voigt", {"alpha": 25.0}, "tissue.kelvin-voigt", "k, c"),
     ],
 )
-def test_bad_parameters_are_refused_with_field_value_and_what_is_allowed(name, params, field, allowed):
+def test_bad_parameters_are_refused_with_field_value_and_what_is_allowed(
+    name, params, field, allowed
+):
     with pytest.raises(ConfigError) as err:
         tissues.make(name, **params)
     assert err.value.field == field
@@ -200,10 +204,12 @@ def test_behaviour_off_the_tissue():
     hc = tissues.make("hunt-crossley")
     np.testing.assert_array_equal(D.force(np.stack([p, v]), hc), 0.0)
     # exponential and Kelvin-Voigt: the laws continued (bilateral), as the paper's Eq. 1
-    np.testing.assert_array_equal(D.force(np.stack([p, v]), tissues.make("exponential")),
-                                  25.0 * (np.exp(15.0 * p) - 1.0))
-    np.testing.assert_array_equal(D.force(np.stack([p, v]), tissues.make("kelvin-voigt", c=2.0)),
-                                  375.0 * p + 2.0 * v)
+    np.testing.assert_array_equal(
+        D.force(np.stack([p, v]), tissues.make("exponential")), 25.0 * (np.exp(15.0 * p) - 1.0)
+    )
+    np.testing.assert_array_equal(
+        D.force(np.stack([p, v]), tissues.make("kelvin-voigt", c=2.0)), 375.0 * p + 2.0 * v
+    )
     # QLV: held off the tissue (v = 0) every state relaxes with its own time constant
     q = tissues.make("qlv")
     x = np.array([-0.01, 0.0, 8.0, -4.0])
@@ -295,10 +301,18 @@ def test_qlv_stress_relaxation_after_ramp_and_hold_is_the_prony_closed_form(t_ra
         p, v = kin(t)
         return [model.internal_rate(i, p, v, z, prm) for i in range(q.n_internal)]
 
-    ramp = solve_ivp(rhs, (0.0, t_ramp), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-10,
-                     dense_output=True)
-    hold = solve_ivp(rhs, (t_ramp, t_ramp + 60.0), ramp.y[:, -1], method="DOP853", rtol=1e-12,
-                     atol=1e-10, dense_output=True)
+    ramp = solve_ivp(
+        rhs, (0.0, t_ramp), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-10, dense_output=True
+    )
+    hold = solve_ivp(
+        rhs,
+        (t_ramp, t_ramp + 60.0),
+        ramp.y[:, -1],
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-10,
+        dense_output=True,
+    )
     t = np.concatenate([np.linspace(0.0, t_ramp, 50), t_ramp + np.linspace(0.0, 60.0, 400)[1:]])
     z = np.concatenate([ramp.sol(t[t <= t_ramp]), hold.sol(t[t > t_ramp])], axis=1)
     p = np.where(t <= t_ramp, r * t, p0)
@@ -331,8 +345,10 @@ def test_qlv_plant_creeps_to_the_relaxed_equilibrium_under_a_held_force():
 
 def _exact_rebound(a, v_in):
     """v_out < 0 of a (v_out - v_in) = ln((1 + a v_out)/(1 + a v_in)) (Marhefka & Orin 1999)."""
+
     def f(w):
         return a * (w - v_in) - math.log((1.0 + a * w) / (1.0 + a * v_in))
+
     return brentq(f, -1.0 / a * (1.0 - 1e-15), 0.0, xtol=1e-16, rtol=1e-15)
 
 
@@ -384,7 +400,9 @@ class _MaxwellParams(TissueRecord):
 
     def __post_init__(self):
         for name in ("k", "k1", "c1"):
-            set_field(self, name, check_number("toy-sls", name, getattr(self, name), low=0.0, strict=True))
+            set_field(
+                self, name, check_number("toy-sls", name, getattr(self, name), low=0.0, strict=True)
+            )
 
     @property
     def n_internal(self):
@@ -414,7 +432,9 @@ def test_a_new_model_is_one_module_and_a_registration():
         x = np.array([0.02, 0.1, 0.005])
         want = [0.1, (10.0 - 0.5 * 0.1 - (300 * 0.02 + 400 * 0.015)) / 2.0, 400 * 0.015 / 50.0]
         np.testing.assert_allclose(D.dynamics(x, 10.0, t, **JAW), want, rtol=1e-14)
-        np.testing.assert_allclose(np.array(D.casadi_dynamics(t, **JAW)(x, 10.0)).ravel(), want, rtol=1e-14)
+        np.testing.assert_allclose(
+            np.array(D.casadi_dynamics(t, **JAW)(x, 10.0)).ravel(), want, rtol=1e-14
+        )
         # under a held force the solid creeps to u / k (the Maxwell arm relaxes)
         xs = D.simulate(t, np.full(4000, 15.0), h=1e-3, substeps=5, **JAW)
         assert xs[-1, 0] == pytest.approx(15.0 / 300.0, rel=1e-6)

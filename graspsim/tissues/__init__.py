@@ -34,7 +34,17 @@ MODELS: dict[str, TissueModel] = {m.MODEL.name: m.MODEL for m in _MODULES}
 
 DEFAULT = exponential.NAME
 
-__all__ = ["DEFAULT", "MODELS", "TissueModel", "TissueRecord", "get", "make", "model_of", "names", "register"]
+__all__ = [
+    "DEFAULT",
+    "MODELS",
+    "TissueModel",
+    "TissueRecord",
+    "get",
+    "make",
+    "model_of",
+    "names",
+    "register",
+]
 
 
 def names() -> tuple[str, ...]:
@@ -66,9 +76,14 @@ def model_of(record: TissueRecord) -> TissueModel:
 def register(model: TissueModel) -> TissueModel:
     """Add a model at run time (an extension); refuses a name that is taken."""
     if model.name in MODELS:
-        raise ConfigError("tissue", model.name, "allowed: a name not yet registered: not " + ", ".join(MODELS))
+        raise ConfigError(
+            "tissue", model.name, "allowed: a name not yet registered: not " + ", ".join(MODELS)
+        )
     if getattr(model.params, "model", None) != model.name:
-        raise ConfigError(f"tissue.{model.name}", getattr(model.params, "model", None),
-                          f"allowed: a parameter record whose model is {model.name!r}")
+        raise ConfigError(
+            f"tissue.{model.name}",
+            getattr(model.params, "model", None),
+            f"allowed: a parameter record whose model is {model.name!r}",
+        )
     MODELS[model.name] = model
     return model

@@ -28,8 +28,9 @@ tissue force in place of the exponential:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numba.extending import register_jitable
@@ -104,7 +105,8 @@ class TissueModel:
         for key in values:
             if key not in allowed:
                 raise ConfigError(
-                    f"tissue.{self.name}", key,
+                    f"tissue.{self.name}",
+                    key,
                     f"allowed: a parameter of {self.name}: " + ", ".join(allowed),
                 )
         return self.params(**values)
@@ -125,11 +127,15 @@ def check_number(model: str, name: str, value: object, *, low: float, strict: bo
         ok = v > low if strict else v >= low
     if not ok:
         rel = ">" if strict else ">="
-        raise ConfigError(f"tissue.{model}.{name}", value, f"allowed: a finite number {rel} {low:g}")
+        raise ConfigError(
+            f"tissue.{model}.{name}", value, f"allowed: a finite number {rel} {low:g}"
+        )
     return float(value)  # type: ignore[arg-type]
 
 
-def check_series(model: str, name: str, value: object, *, low: float, strict: bool) -> tuple[float, ...]:
+def check_series(
+    model: str, name: str, value: object, *, low: float, strict: bool
+) -> tuple[float, ...]:
     """``value`` as a non-empty tuple of floats, each checked by :func:`check_number`."""
     if _is_number(value):
         value = (value,)

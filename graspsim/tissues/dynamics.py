@@ -25,7 +25,8 @@ On the ``exponential`` model all three reproduce :func:`graspsim.tissue.dynamics
 from __future__ import annotations
 
 import warnings
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -43,7 +44,9 @@ def n_states(tissue: TissueRecord) -> int:
 
 def _check_state(x: np.ndarray, tissue: TissueRecord) -> None:
     if x.shape[0] != n_states(tissue):
-        raise ConfigError("x", tuple(x.shape), f"allowed: {n_states(tissue)} state rows for {tissue.model}")
+        raise ConfigError(
+            "x", tuple(x.shape), f"allowed: {n_states(tissue)} state rows for {tissue.model}"
+        )
 
 
 # ----------------------------------------------------------------------------- numpy
@@ -218,6 +221,12 @@ def simulate(
     x0 = tissue.rest_state() if x0 is None else np.asarray(x0, dtype=float)
     _check_state(x0, tissue)
     k = kernels(model_of(tissue))
-    return k.simulate_njit(np.ascontiguousarray(x0, dtype=np.float64),
-                           np.ascontiguousarray(forces, dtype=np.float64),
-                           float(h), int(substeps), float(mass), float(damping), tissue.packed())
+    return k.simulate_njit(
+        np.ascontiguousarray(x0, dtype=np.float64),
+        np.ascontiguousarray(forces, dtype=np.float64),
+        float(h),
+        int(substeps),
+        float(mass),
+        float(damping),
+        tissue.packed(),
+    )

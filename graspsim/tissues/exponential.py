@@ -40,7 +40,7 @@ class ExponentialParams(TissueRecord):
         set_field(self, "beta", check_number(NAME, "beta", self.beta, low=0.0, strict=True))
 
     @classmethod
-    def from_tissue(cls, tissue: TissueParams) -> "ExponentialParams":
+    def from_tissue(cls, tissue: TissueParams) -> ExponentialParams:
         """The tissue law of a :class:`graspsim.params.TissueParams` (its alpha and beta)."""
         return cls(alpha=tissue.alpha, beta=tissue.beta)
 

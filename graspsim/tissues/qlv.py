@@ -74,7 +74,9 @@ class QLVParams(TissueRecord):
         tau = check_series(NAME, "tau", self.tau, low=0.0, strict=True)
         if len(g) != len(tau):
             raise ConfigError(
-                f"tissue.{NAME}.tau", list(tau), f"allowed: as many time constants as fractions g ({len(g)})"
+                f"tissue.{NAME}.tau",
+                list(tau),
+                f"allowed: as many time constants as fractions g ({len(g)})",
             )
         if math.fsum(g) > 1.0:
             raise ConfigError(
