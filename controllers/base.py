@@ -72,6 +72,10 @@ class Controller(abc.ABC):
         """Settings and solver statistics of the last run, JSON-serialisable."""
         return {"name": self.name}
 
+    def trace(self) -> dict[str, np.ndarray]:
+        """Arrays of the last run for inspection (MPC: its plans), not JSON: none by default."""
+        return {}
+
 
 _REGISTRY: dict[str, Callable[..., Controller]] = {}
 

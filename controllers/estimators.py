@@ -170,6 +170,21 @@ class ExtendedKalmanFilter:
         return xs, Ps
 
 
+def filter_record(params: np.ndarray, initial: np.ndarray, y1: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Replay a filter over a recorded run: (x_hat_{k|k} (N, 2), P_{k|k} (N, 2, 2)).
+
+    ``params`` and ``initial`` are the filter's parameter array and its state at k = 0 (layout in
+    the module docstring), ``y1`` the measured positions [m] and ``u`` the commands [N], (N,). The
+    same correct/predict functions on the same inputs as the closed loop's law: the estimate the
+    controller had at every sample.
+    """
+    n = len(y1)
+    xs = np.zeros((n, 2))
+    Ps = np.zeros((n, 2, 2))
+    _filter_loop(np.asarray(params, float), np.array(initial, float), np.asarray(y1, float), np.asarray(u, float), xs, Ps)
+    return xs, Ps
+
+
 def _filter_loop_py(params, state, y1, u, xs, Ps):
     for k in range(y1.shape[0]):
         ekf_correct(params, state, y1[k])
@@ -187,8 +202,10 @@ def _filter_loop(*args):
     if _filter_loop_jit is None:
         from numba import njit
 
-        # not cached on disk: numba would not see edits to the plant and tissue code it inlines
-        _filter_loop_jit = njit(_filter_loop_py)
+        from graspsim import jitcache
+
+        jitcache.install()  # cached under the digest of every source it may inline, so edits recompile
+        _filter_loop_jit = njit(cache=True)(_filter_loop_py)
     return _filter_loop_jit(*args)
 
 

@@ -12,7 +12,8 @@ takes t_p = t_a = 1 s (Sec. V). Beyond t_f the reference holds its last value
 The solver is built once per structure and each solve is warm-started from the
 previous solution shifted by t_a (primal and dual). Every solve is recorded
 (``info()["solves"]``: time, wall time, iterations, status, objective, x0; ``plans``: the
-whole planned force of each), and :meth:`MPC.resolve` solves a recorded problem again
+whole planned force of each; :meth:`MPC.trace`: the planned state trajectories too, for a
+recording), and :meth:`MPC.resolve` solves a recorded problem again
 cold with another solver (the check against cold IPOPT in the tests and the benchmark).
 
 Solver (``solver``, default ``"fatrop"``). Measured on the paper's problem (t_p = 1 s,
@@ -62,6 +63,9 @@ from graspsim.controllers.transcription import SOLVERS, TranscriptionOptions, pr
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 ESTIMATORS = ("measurement", "ekf")
+PLAN_STATE_VALUES = 1_500_000
+"""Budget of the planned state trajectories kept per run, in float64 values (12 MB): at most
+``PLAN_STATE_VALUES // (3 (K+1))`` plans (every plan of a 20-s run re-planning every 10 ms)."""
 WARM_STARTS = ("primal_dual", "primal", "none")
 
 
@@ -134,6 +138,10 @@ class MPC(Controller):
         self.solves: list[dict] = []
         self.plans: list[np.ndarray] = []
         """The whole planned force sequence (K,) of each solve, beside ``solves`` [N]."""
+        self.plan_states: list[tuple[int, np.ndarray]] = []
+        """(solve index, (t [s], x1 [m], x2 [m/s]) at the K+1 mesh times (K+1, 3)) of every
+        ``_plan_state_every``-th solve, within :data:`PLAN_STATE_VALUES` (thinned by halves)."""
+        self._plan_state_every = 1
         self._table = np.zeros((0, 1))
 
     # ------------------------------------------------------------------ run
@@ -162,6 +170,8 @@ class MPC(Controller):
         self._prev = None
         self.solves = []
         self.plans = []
+        self.plan_states = []
+        self._plan_state_every = 1
         if self.estimator == "ekf":
             self._kind = laws.TABLE_EKF
             self._params = ekf_params(scenario, self.ekf)
@@ -195,6 +205,7 @@ class MPC(Controller):
         )
         self._prev = sol.raw
         self.plans.append(sol.u)
+        self._keep_plan_state(sol)
         k1 = min(k + self._n_applied, self._n)
         u = np.repeat(sol.u[: self.n_applied_intervals], self._per)
         self._table[k:k1, 0] = u[: k1 - k]
@@ -204,6 +215,17 @@ class MPC(Controller):
             "k": int(k), "x0": (float(x0[0]), float(x0[1])),
         })
         self._next = k1
+
+    def _keep_plan_state(self, sol) -> None:
+        """Keep the planned mesh states of this solve if its index is a multiple of the thinning."""
+        i = len(self.solves)  # the index this solve gets in ``solves``
+        if i % self._plan_state_every:
+            return
+        self.plan_states.append((i, np.column_stack([sol.t_mesh, sol.x_mesh])))
+        if len(self.plan_states) > max(2, PLAN_STATE_VALUES // (3 * (self.n_intervals + 1))):
+            # keep every other: the multiples of 2 * every
+            self.plan_states = self.plan_states[::2]
+            self._plan_state_every *= 2
 
     def _terminal_reference(self, t: float) -> tuple[float, float]:
         """x_r(t + t_p), the target of the terminal cost Phi (the reference rests at 0 after t_f)."""
@@ -237,6 +259,25 @@ class MPC(Controller):
             raise RuntimeError(f"MPC re-plans at sample {self._next}, was asked at {k}")
         self._plan(k, t, y)
         return CompiledLaw(self._kind, self._params, self._state, self._table, self._next)
+
+    def trace(self) -> dict[str, np.ndarray]:
+        """The plans of the last run and the filter that made their initial states.
+
+        ``plan_time`` (P,) [s]: every solve (its force plan is in :attr:`plans`); ``plan_index`` (Q,),
+        ``plan_state`` (Q, K+1, 3) (t [s], x1 [m], x2 [m/s]) at the mesh: the kept solves
+        (:data:`PLAN_STATE_VALUES`); with the EKF, ``ekf_params`` and ``ekf_initial_state``, from
+        which :func:`~controllers.estimators.filter_record` replays the estimate of every sample.
+        """
+        k1 = self.n_intervals + 1
+        out = {
+            "plan_time": np.array([s["t"] for s in self.solves], dtype=float),
+            "plan_index": np.array([i for i, _ in self.plan_states], dtype=np.int64),
+            "plan_state": np.array([x for _, x in self.plan_states], dtype=float).reshape(-1, k1, 3),
+        }
+        if self.estimator == "ekf" and self.solves:
+            out["ekf_params"] = self._params.copy()
+            out["ekf_initial_state"] = initial_state(self.ekf)
+        return out
 
     def info(self) -> dict[str, Any]:
         walls = np.array([s["wall_time"] for s in self.solves]) if self.solves else np.zeros(0)

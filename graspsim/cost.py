@@ -64,3 +64,33 @@ def quadratic_cost(
     vel = float(q2 * np.einsum("i,i->", e2, e2) * sample_period)
     ctl = float(rho * np.einsum("i,i->", du, du) * sample_period)
     return Cost(total=pos + vel + ctl, position=pos, velocity=vel, control=ctl)
+
+
+def running_cost(
+    position_error: np.ndarray,
+    velocity_error: np.ndarray,
+    control_error: np.ndarray,
+    *,
+    sample_period: float,
+    weights: CostWeights,
+    tissue: TissueParams,
+) -> dict[str, np.ndarray]:
+    """J of Eq. 4 accumulated up to each sample time: ``{"total", "position", "velocity", "control"}``.
+
+    The same rectangle rule as :func:`quadratic_cost` (arguments alike, (N,)); each array is
+    (N+1,): the value at t_k = k dt, 0 at t_0, the last one equal to :func:`quadratic_cost`
+    to round-off (the sums are taken in another order).
+    """
+    q1, q2, rho = weights.position, weights.velocity, weights.rho(tissue)
+    e1 = np.asarray(position_error, dtype=float)
+    e2 = np.asarray(velocity_error, dtype=float)
+    du = np.asarray(control_error, dtype=float)
+    zero = np.zeros_like(e1)
+    parts = {
+        "position": stage_cost(e1, zero, zero, q1, 0.0, 0.0),
+        "velocity": stage_cost(zero, e2, zero, 0.0, q2, 0.0),
+        "control": stage_cost(zero, zero, du, 0.0, 0.0, rho),
+    }
+    out = {k: np.concatenate([[0.0], np.cumsum(v * sample_period)]) for k, v in parts.items()}
+    out["total"] = out["position"] + out["velocity"] + out["control"]
+    return out

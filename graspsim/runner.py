@@ -64,6 +64,8 @@ class Rollout:
     """Seconds the run took."""
     path: str = field(default="fast")
     """``"fast"`` (compiled loop) or ``"plain"`` (Python loop)."""
+    trace: dict[str, np.ndarray] = field(default_factory=dict)
+    """The controller's arrays for inspection (:meth:`Controller.trace`: MPC's plans), not in ``config``."""
 
     @property
     def cost(self) -> Cost:
@@ -123,6 +125,7 @@ def run(
                 reason = f"the state left the finite range |x1| <= {runaway:g} m"
             raise SimulationDiverged(float(k * dt), state, reason)
         info = controller.info()
+        trace = controller.trace()
         backend_name = plant.name
         plant_cfg = {"backend": backend_name}
         if backend_name == "mujoco":
@@ -162,6 +165,7 @@ def run(
         config=config,
         wall_time=_time.perf_counter() - t0,
         path="fast" if use_fast else "plain",
+        trace=trace,
     )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from graspsim.commands.common import (
     add_noise_options,
+    positive_int,
     add_scenario_options,
     atomic_dir,
     check_output_dir,
@@ -29,6 +30,8 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", type=Path, help="folder for trajectory.csv and config.json")
     p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd) of the run")
+    p.add_argument("--rerun-stride", type=positive_int, default=None,
+                   help="log every N-th sample to the recording (default: one per ms, every sample at >= 1 ms)")
     p.add_argument("--list", action="store_true", help="list the controllers and exit")
     return p
 
@@ -83,6 +86,8 @@ def main(args) -> int:
         raise ConfigError("--backend", args.backend, "allowed: one of " + ", ".join(BACKENDS))
     if args.out is not None:
         check_output_dir(args.out)
+    if args.rerun is not None and args.rerun.suffix != ".rrd":
+        raise ConfigError("--rerun", str(args.rerun), "allowed: a file name ending in .rrd")
     scenario = scenario_from_args(args)
     controller = make(args.controller)
     rollout = run(controller, scenario, backend=args.backend, fast=False if args.plain else None, plant_options=run_options(args))
@@ -94,7 +99,9 @@ def main(args) -> int:
     if args.rerun is not None:
         from graspsim.viz import recording
 
-        recording.save_rollouts(args.rerun, {("run", rollout.controller): rollout})
+        dt = scenario.conventions.sample_period
+        stride = args.rerun_stride or max(1, int(round(1e-3 / dt)))
+        recording.save_rollouts(args.rerun, {("run", rollout.controller): rollout}, stride=stride)
     if args.json:
         print(json.dumps(record, default=float))
     else:
