@@ -156,6 +156,19 @@ def test_the_blueprint_is_in_the_file(mpc_recording):
     assert {c for v in views for c in v["contents"]} <= logged
 
 
+def test_labels_rerun_would_escape(tmp_path):
+    """A sweep label such as ``mpc_tp0.5_ta0.1`` or ``ff (t=1)``: the panels name the logged entities."""
+    r = run(make("feedforward"), SHORT)
+    path = recording.save_rollouts(tmp_path / "l.rrd", {("5% in", "ff (t=1)"): r, ("5% in", "mpc_tp0.5_ta0.1"): r},
+                                   stride=100)
+    logged = set(recording.entity_paths(path))
+    named = {c for v in recording.read_blueprint(path) for c in v["contents"]}
+    assert "/5__in/ff__t_1_/position" in named and "/5__in/mpc_tp0.5_ta0.1/position" in named
+    assert named <= logged
+    assert [(e.condition, e.controller) for e in recording.runs_in(path)] == [
+        ("5__in", "ff__t_1_"), ("5__in", "mpc_tp0.5_ta0.1")]
+
+
 @pytest.mark.parametrize("cost_state,cost_control", [("measured", "applied"), ("true", "commanded")])
 def test_cost_accumulates_to_J(tmp_path, cost_state, cost_control):
     """The last value of cost/total is the run's J (Eq. 4), summed in another order: 1e-12 relative."""
@@ -164,7 +177,8 @@ def test_cost_accumulates_to_J(tmp_path, cost_state, cost_control):
     r = run(make("pid"), sc.with_noise(3.0, 2.0, 1))
     path = recording.save_rollouts(tmp_path / "c.rrd", {("n", "pid"): r})
     t, j = recording.read_series(path, "/n/pid/cost/total")
-    assert np.max(np.abs(t - r.t)) <= 1e-9 and j[0] == 0.0 and np.all(np.diff(j) >= 0)
+    assert np.max(np.abs(t - r.t[::100])) <= 1e-9  # at 100 Hz, the last at t_f
+    assert j[0] == 0.0 and np.all(np.diff(j) >= 0)
     assert j[-1] == pytest.approx(r.cost.total, rel=1e-12)
     other = "true" if cost_state == "measured" else "measured"
     assert abs(j[-1] - r.costs[other].total) > 1e-6 * r.cost.total  # the convention matters here

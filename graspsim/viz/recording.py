@@ -13,7 +13,8 @@ Every run goes on the ``time`` timeline (seconds of simulated time) under
 ``commanded_force``            u_cmd [N]
 ``applied_force``              u applied (command + input noise, after the limit) [N]
 ``reference_force``            u_r of Eq. 5 [N]
-``cost/{total,position,...}``  J of Eq. 4 accumulated up to t (the run's convention) and its parts
+``cost/{total,position,...}``  J of Eq. 4 accumulated up to t (the run's convention) and its parts,
+                               at :data:`COST_RATE_HZ` and at t_f (where it is J)
 ``jaw``, ``tissue``            3-D boxes: the jaw at x1, the tissue between the jaw and the anvil
 ``config``                     the run's resolved configuration (static text)
 =============================  =======================================================
@@ -48,6 +49,7 @@ so a 200,000-sample run is logged in well under a second; the boxes are decimate
 from __future__ import annotations
 
 import json
+import re
 import sys
 import uuid
 from dataclasses import dataclass
@@ -70,6 +72,8 @@ PLAN_TIME_UNIT = 0.01
 """One unit along x of the plan view, in [s] of time ahead of the plan."""
 PLAN_POSITION_UNIT = 1e-3
 """One unit along z of the plan view, in [m] of jaw position (mm)."""
+COST_RATE_HZ = 100.0
+"""Samples per simulated second of the accumulating cost (and its last value, J)."""
 MAX_PLANS = 1000
 """Default cap on the plans drawn per run (evenly spaced); keeps a 1 ms re-planning run small."""
 
@@ -245,8 +249,12 @@ class Recorder:
         ]
         if np.all(np.isfinite(rollout.y[:, 1])):
             series.append(("velocity_measurement", t_in, rollout.y[:, 1][::stride]))
+        # J(t) is an integral, smooth at COST_RATE_HZ; its last sample is J itself
+        dt = float(rollout.t[1] - rollout.t[0])
+        kc = np.arange(0, n + 1, max(stride, int(round(1.0 / (COST_RATE_HZ * dt)))))
+        kc = kc if kc[-1] == n else np.append(kc, n)
         for part, j in running_cost(rollout).items():
-            series.append((f"cost/{part}", t_state, j[::stride]))
+            series.append((f"cost/{part}", rollout.t[kc], j[kc]))
         trace = getattr(rollout, "trace", None) or {}
         has_estimate = "ekf_params" in trace
         if has_estimate:
@@ -503,7 +511,8 @@ def viewer_command(path: str | Path, blueprint_file: str | Path | None = None) -
 
 
 def _clean(name: str) -> str:
-    return str(name).strip("/").replace(" ", "_")
+    """One entity-path part: characters rerun would escape (and '/') become '_'."""
+    return re.sub(r"[^A-Za-z0-9_.\-]", "_", str(name).strip("/"))
 
 
 def _plain(obj):
