@@ -68,6 +68,12 @@ class Controller(abc.ABC):
         """The law from sample ``k`` on for the compiled loop, or None if there is none."""
         return None
 
+    def check(self, scenario: "Scenario") -> None:
+        """Refuse (:class:`ConfigError`) options that do not fit ``scenario``, cheaply, before any run.
+
+        :meth:`reset` calls it too; a sweep calls it once per controller before it starts.
+        """
+
     def info(self) -> dict[str, Any]:
         """Settings and solver statistics of the last run, JSON-serialisable."""
         return {"name": self.name}
@@ -97,12 +103,25 @@ def available() -> tuple[str, ...]:
     return tuple(sorted(_REGISTRY))
 
 
-def make(name: str, **options: Any) -> Controller:
-    """A controller by name, with keyword options passed to its constructor."""
+def controller_class(name: str) -> Callable[..., Controller]:
+    """The registered class of controller ``name``."""
     _load_all()
     if name not in _REGISTRY:
         raise ConfigError("controller", name, "allowed: one of " + ", ".join(sorted(_REGISTRY)))
-    return _REGISTRY[name](**options)
+    return _REGISTRY[name]
+
+
+def make(name: str, **options: Any) -> Controller:
+    """A controller by name, with keyword options passed to its constructor.
+
+    Options may use the dotted names of :mod:`graspsim.controllers.options` for the fields
+    of a dataclass parameter: ``make("mpc", **{"ekf.position_std": 1e-4})``. An unknown
+    option raises :class:`ConfigError`.
+    """
+    from graspsim.controllers.options import constructor_kwargs
+
+    cls = controller_class(name)
+    return cls(**constructor_kwargs(cls, options))
 
 
 def _load_all() -> None:

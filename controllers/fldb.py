@@ -67,7 +67,7 @@ class FLDB(Controller):
         """(a1, a2, a3) of Eq. 11."""
         return deadbeat_coefficients(self.options.settling_time)
 
-    def reset(self, scenario) -> None:
+    def check(self, scenario) -> None:
         conv = scenario.conventions
         if conv.measurement != "position_velocity":
             raise ConfigError(
@@ -75,6 +75,9 @@ class FLDB(Controller):
                 conv.measurement,
                 'allowed: "position_velocity" for FLDB (Eq. 8 feeds back the measured velocity x2)',
             )
+
+    def reset(self, scenario) -> None:
+        self.check(scenario)
         n = scenario.n_samples
         self._table = np.ascontiguousarray(scenario.reference_samples().x1r[:n, None])
         m, d, alpha, beta, _ = scenario.tissue.as_array()

@@ -69,6 +69,15 @@ PLAN_STATE_VALUES = 1_500_000
 WARM_STARTS = ("primal_dual", "primal", "none")
 
 
+def _intervals(field: str, horizon: float, control_interval: float) -> int:
+    """horizon / h as a whole number, or ConfigError naming the horizon."""
+    try:
+        return samples_per_interval(horizon, control_interval)
+    except ConfigError:
+        raise ConfigError(field, horizon,
+                          f"allowed: a whole multiple of control_interval = {control_interval:g} s") from None
+
+
 @register("mpc")
 class MPC(Controller):
     """Receding-horizon optimal control of Sec. IV-D.
@@ -132,8 +141,8 @@ class MPC(Controller):
             control_interval=control_interval, degree=degree, scheme=scheme, terminal="free",
             tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"), solver=solver,
         )
-        self.n_intervals = samples_per_interval(prediction_horizon, control_interval)
-        self.n_applied_intervals = samples_per_interval(applied_horizon, control_interval)
+        self.n_intervals = _intervals("prediction_horizon", prediction_horizon, control_interval)
+        self.n_applied_intervals = _intervals("applied_horizon", applied_horizon, control_interval)
         self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
         self.solves: list[dict] = []
         self.plans: list[np.ndarray] = []
@@ -145,10 +154,14 @@ class MPC(Controller):
         self._table = np.zeros((0, 1))
 
     # ------------------------------------------------------------------ run
-    def reset(self, scenario) -> None:
+    def check(self, scenario) -> None:
         if self.estimator == "measurement" and scenario.conventions.measurement != "position_velocity":
             raise ConfigError("estimator", self.estimator,
                               "allowed: 'ekf' when only the position is measured")
+        samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
+
+    def reset(self, scenario) -> None:
+        self.check(scenario)
         dt = scenario.conventions.sample_period
         self._per = samples_per_interval(self.transcription.control_interval, dt)
         self._n_applied = self.n_applied_intervals * self._per  # samples per re-plan

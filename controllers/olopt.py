@@ -102,7 +102,12 @@ class OptimalOpenLoop(Controller):
         self._stats: dict = {}
         self.solution: dict | None = None
 
+    def check(self, scenario) -> None:
+        samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
+        samples_per_interval(scenario.reference_spec.t_final, self.transcription.control_interval)
+
     def reset(self, scenario) -> None:
+        self.check(scenario)
         dt = scenario.conventions.sample_period
         per = samples_per_interval(self.transcription.control_interval, dt)
         key = _key(scenario, self.transcription, self.input_limit)

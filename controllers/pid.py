@@ -97,8 +97,8 @@ class PID(Controller):
     """PID on the position error with the paper's gains by default (Sec. IV-A, V).
 
     Construct with ``gains=PIDGains(...)``/``options=PIDOptions(...)`` or with the
-    flat keywords ``kp, ki, kd, derivative, derivative_filter, anti_windup`` (which
-    is what :func:`controllers.base.make` passes).
+    flat keywords ``kp, ki, kd, derivative, derivative_filter, filter_ratio, anti_windup``
+    (which is what :func:`controllers.base.make` passes, and what ``--set`` names).
     """
 
     has_compiled = True
@@ -113,6 +113,7 @@ class PID(Controller):
         kd: float | None = None,
         derivative: str | None = None,
         derivative_filter: float | None = None,
+        filter_ratio: float | None = None,
         anti_windup: bool | None = None,
     ) -> None:
         g = gains or PIDGains()
@@ -124,6 +125,7 @@ class PID(Controller):
             for k, v in (
                 ("derivative", derivative),
                 ("derivative_filter", derivative_filter),
+                ("filter_ratio", filter_ratio),
                 ("anti_windup", anti_windup),
             )
             if v is not None
@@ -141,15 +143,18 @@ class PID(Controller):
             return o.derivative_filter
         return g.kd / (o.filter_ratio * g.kp) if g.kp > 0 else 0.0
 
-    def reset(self, scenario) -> None:
-        conv = scenario.conventions
-        opt = self.options
-        if conv.measurement == "position" and opt.derivative == "velocity":
+    def check(self, scenario) -> None:
+        if scenario.conventions.measurement == "position" and self.options.derivative == "velocity":
             raise ConfigError(
                 "pid.derivative",
-                opt.derivative,
+                self.options.derivative,
                 'allowed: "difference" when measurement = "position" (no velocity is measured)',
             )
+
+    def reset(self, scenario) -> None:
+        self.check(scenario)
+        conv = scenario.conventions
+        opt = self.options
         dt = conv.sample_period
         n = scenario.n_samples
         ref = scenario.reference_samples()

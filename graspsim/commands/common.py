@@ -90,17 +90,13 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     conv_kw: dict = {}
     weight_kw: dict = {}
     if getattr(args, "config", None) is not None:
-        path = args.config
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except OSError as exc:
-            raise ConfigError("--config", str(path), f"allowed: a readable TOML file ({exc.strerror})") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ConfigError("--config", str(path), f"allowed: valid TOML ({exc})") from None
+        data = load_config(args.config)
         known = {"tissue": TissueParams, "reference": ReferenceSpec, "conventions": type(conv), "weights": CostWeights}
         for table, value in data.items():
+            if table == CONTROLLER_TABLE:
+                continue  # read by controller_tables()
             if table not in known or not isinstance(value, dict):
-                raise ConfigError("--config", table, "allowed tables: " + ", ".join(known))
+                raise ConfigError("--config", table, "allowed tables: " + ", ".join([*known, CONTROLLER_TABLE]))
             names = {f.name for f in fields(known[table])}
             for key in value:
                 if key not in names:
@@ -125,6 +121,68 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         noise=noise,
         seed=getattr(args, "seed", 0),
     )
+
+
+CONTROLLER_TABLE = "controller"
+"""The ``--config`` table of controller options: ``[controller.mpc]``, ``[controller.mpc.ekf]``..."""
+
+
+def load_config(path: Path) -> dict:
+    """The ``--config`` TOML file as a dict, or ConfigError naming the file."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise ConfigError("--config", str(path), f"allowed: a readable TOML file ({exc.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError("--config", str(path), f"allowed: valid TOML ({exc})") from None
+
+
+def controller_tables(args: argparse.Namespace) -> dict[str, dict]:
+    """The validated options of each ``[controller.NAME]`` table of ``--config`` (typed, dotted names)."""
+    if getattr(args, "config", None) is None:
+        return {}
+    from graspsim.controllers import available
+    from graspsim.controllers.options import flatten, parse
+
+    data = load_config(args.config).get(CONTROLLER_TABLE, {})
+    if not isinstance(data, dict):
+        raise ConfigError(f"--config [{CONTROLLER_TABLE}]", data, "allowed: tables [controller.NAME] of options")
+    out = {}
+    for name, table in data.items():
+        if name not in available():
+            raise ConfigError(f"--config [{CONTROLLER_TABLE}.NAME]", name, "allowed: one of " + ", ".join(available()))
+        if not isinstance(table, dict):
+            raise ConfigError(f"--config [{CONTROLLER_TABLE}]", name, "allowed: a table [controller.NAME] of options")
+        out[name] = parse(name, flatten(table), where=f"--config [{CONTROLLER_TABLE}.{name}]", text=False)
+    return out
+
+
+def add_set_option(p: argparse.ArgumentParser, what: str = "the chosen controller") -> None:
+    """--set KEY=VALUE (repeatable) and --list-options."""
+    p.add_argument("--set", dest="set_options", action="append", default=[], metavar="KEY=VALUE",
+                   help=f"an option of {what}, repeatable: applied_horizon=0.01, kp=700, ekf.position_std=1e-4, "
+                        "input_limit=none, terminal_weights=1,0.1 (--list-options shows them)")
+    p.add_argument("--list-options", action="store_true", help="list the options of the controller and exit")
+
+
+def set_options(args: argparse.Namespace) -> dict[str, str]:
+    """``--set KEY=VALUE`` pairs as {KEY: VALUE text}; a pair without ``=`` is refused."""
+    out: dict[str, str] = {}
+    for item in getattr(args, "set_options", None) or []:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError("--set", item, "allowed: KEY=VALUE, e.g. applied_horizon=0.01")
+        out[key.strip()] = value
+    return out
+
+
+def print_options(name: str) -> None:
+    """The options of controller ``name``, one a line (``--list-options``)."""
+    from graspsim.controllers.options import describe
+
+    lines = describe(name)
+    print(f"options of {name} (--set KEY=VALUE, [controller.{name}] in --config):")
+    print("\n".join("  " + ln for ln in lines) if lines else "  (none)")
 
 
 def check_output_dir(path: Path) -> Path:

@@ -11,16 +11,22 @@ from graspsim.commands.common import (
     add_noise_options,
     positive_int,
     add_scenario_options,
+    add_set_option,
     atomic_dir,
     check_output_dir,
+    controller_tables,
+    print_options,
     scenario_from_args,
+    set_options,
     write_json,
 )
 
 
 def add_parser(sub):
     p = sub.add_parser("run", help="run one controller on one backend and print J (Eq. 4)")
-    p.add_argument("--controller", default="feedforward", help="controller name (see --list)")
+    p.add_argument("--controller", default="feedforward",
+                   help="controller name (see --list), optionally with options: mpc@applied_horizon=0.01")
+    add_set_option(p)
     p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
     add_noise_options(p)
     add_scenario_options(p)
@@ -46,10 +52,12 @@ def run_options(args) -> dict:
     return opts
 
 
-def summary(rollout, scenario) -> dict:
+def summary(rollout, scenario, spec) -> dict:
     """The JSON record of one run."""
     return {
         "controller": rollout.controller,
+        "label": spec.label,
+        "options": dict(spec.options),
         "backend": rollout.backend,
         "input_noise": scenario.noise.input_pct,
         "output_noise": scenario.noise.output_pct,
@@ -72,16 +80,21 @@ def write_trajectory(path: Path, r) -> None:
 
 
 def main(args) -> int:
-    from graspsim.controllers import available, make
+    from graspsim.controllers import available
     from graspsim.errors import ConfigError
+    from graspsim.experiments.sweep import check_controllers, parse_spec
     from graspsim.plants import BACKENDS
     from graspsim.runner import run
 
     if args.list:
         print("\n".join(available()))
         return 0
-    if args.controller not in available():
-        raise ConfigError("--controller", args.controller, "allowed: one of " + ", ".join(available()))
+    name = args.controller.partition("@")[0].strip()
+    if name not in available():
+        raise ConfigError("--controller", name, "allowed: one of " + ", ".join(available()))
+    if args.list_options:
+        print_options(name)
+        return 0
     if args.backend not in BACKENDS:
         raise ConfigError("--backend", args.backend, "allowed: one of " + ", ".join(BACKENDS))
     if args.out is not None:
@@ -89,26 +102,29 @@ def main(args) -> int:
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError("--rerun", str(args.rerun), "allowed: a file name ending in .rrd")
     scenario = scenario_from_args(args)
-    controller = make(args.controller)
+    # options: [controller.NAME] of --config, then NAME@KEY=VALUE, then --set KEY=VALUE
+    spec = parse_spec(args.controller, base=controller_tables(args), extra=set_options(args), field="--controller")
+    check_controllers([spec], "--controller", scenario)
+    controller = spec.make()
     rollout = run(controller, scenario, backend=args.backend, fast=False if args.plain else None, plant_options=run_options(args))
-    record = summary(rollout, scenario)
+    record = summary(rollout, scenario, spec)
     if args.out is not None:
         with atomic_dir(args.out) as tmp:
             write_trajectory(tmp / "trajectory.csv", rollout)
-            write_json(tmp / "config.json", {**rollout.config, "result": record})
+            write_json(tmp / "config.json", {**rollout.config, "controller_spec": spec.as_dict(), "result": record})
     if args.rerun is not None:
         from graspsim.viz import recording
 
         dt = scenario.conventions.sample_period
         stride = args.rerun_stride or max(1, int(round(1e-3 / dt)))
-        recording.save_rollouts(args.rerun, {("run", rollout.controller): rollout}, stride=stride)
+        recording.save_rollouts(args.rerun, {("run", spec.label): rollout}, stride=stride)
     if args.json:
         print(json.dumps(record, default=float))
     else:
         other = "true" if rollout.cost_convention == "measured" else "measured"
         c = rollout.cost
         print(
-            f"{rollout.controller} on {rollout.backend}: J = {c.total:.4e} "
+            f"{spec.label} on {rollout.backend}: J = {c.total:.4e} "
             f"(position {c.position:.3e}, velocity {c.velocity:.3e}, control {c.control:.3e}; "
             f"state term on the {rollout.cost_convention} output); "
             f"J on the {other} state = {rollout.costs[other].total:.4e}"

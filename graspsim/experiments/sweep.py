@@ -26,6 +26,7 @@ unfinished tasks.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import statistics
@@ -148,14 +149,26 @@ class Task:
     """The run key of each seed (:func:`graspsim.experiments.store.run_key`)."""
 
 
-def check_controllers(specs: Sequence[ControllerSpec], field: str = "--controllers") -> None:
-    """Refuse a controller the registry does not have."""
+def check_controllers(specs: Sequence[ControllerSpec], field: str = "--controllers",
+                      scenario: Scenario | None = None) -> None:
+    """Refuse a controller the registry does not have, or (given ``scenario``) options that do not fit it.
+
+    With ``scenario``, each spec is built and asked :meth:`Controller.check` (e.g. a control
+    interval that is not a whole multiple of the sample period), so a sweep refuses it
+    before any run instead of failing in a worker.
+    """
     from graspsim.controllers import available
 
     have = available()
     for s in specs:
         if s.name not in have:
             raise ConfigError(field, s.name, "allowed: one of " + ", ".join(have))
+    if scenario is not None:
+        for s in specs:
+            try:
+                s.make().check(scenario)
+            except ConfigError as exc:
+                raise ConfigError(f"{field} {s.label}: {exc.field}", exc.value, exc.allowed) from None
 
 
 @dataclass(frozen=True)
@@ -177,6 +190,9 @@ class SweepPlan:
         labels = [c.label for c in self.controllers]
         if len(set(labels)) != len(labels):
             raise ConfigError("controllers", labels, "allowed: distinct controller labels")
+        ids = [json.dumps(c.identity(), sort_keys=True, default=list) for c in self.controllers]
+        if len(set(ids)) != len(ids):  # they would share run keys, so one's rows would carry the other's label
+            raise ConfigError("controllers", labels, "allowed: controllers that differ in name or options")
         if not self.controllers or not self.cells or not self.seeds:
             raise ConfigError("sweep", "empty", "allowed: at least one controller, cell and seed")
         object.__setattr__(self, "cells", tuple((float(a), float(b)) for a, b in self.cells))
@@ -512,16 +528,81 @@ def table(plan: SweepPlan, store: ResultStore) -> list[dict]:
     return store.rows(plan.keys())
 
 
-def parse_controllers(text: str | Sequence[str] | None, default: Iterable[str]) -> tuple[ControllerSpec, ...]:
-    """``"pid,fldb"`` (or a list of names) as specs; None gives ``default``."""
+def split_specs(text: str) -> list[str]:
+    """``"pid,mpc@terminal_weights=[1,2]"`` -> ``["pid", "mpc@terminal_weights=[1,2]"]``: commas inside
+    brackets belong to a value."""
+    parts, depth, cur = [], 0, []
+    for ch in text:
+        if ch in "[(":
+            depth += 1
+        elif ch in "])":
+            depth = max(0, depth - 1)
+        if ch == "," and depth == 0:
+            parts.append("".join(cur))
+            cur = []
+        else:
+            cur.append(ch)
+    parts.append("".join(cur))
+    return [p.strip() for p in parts if p.strip()]
+
+
+def parse_spec(text: str, *, base: Mapping[str, Mapping[str, Any]] | None = None,
+               extra: Mapping[str, str] | None = None, field: str = "--controllers") -> ControllerSpec:
+    """One controller spec: ``NAME`` or ``NAME@KEY=VALUE@KEY=VALUE...`` (``@label=TEXT`` names it).
+
+    The options are, in increasing priority: ``base[NAME]`` (typed, already validated: the
+    ``[controller.NAME]`` table of ``--config``), the ``@KEY=VALUE`` pairs, then ``extra``
+    (``--set KEY=VALUE`` texts). Values are parsed to the constructor's types and the controller
+    is built once (:func:`graspsim.controllers.options.parse`). The label is ``label=``'s, else
+    the text as written (``mpc@applied_horizon=0.01``), else the name.
+    """
+    from graspsim.controllers import available
+    from graspsim.controllers.options import LABEL, parse
+
+    text = text.strip()
+    name, *pairs = [p.strip() for p in text.split("@")]
+    if name not in available():
+        raise ConfigError(field, name, "allowed: one of " + ", ".join(available()))
+    label = ""
+    raw: dict[str, str] = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ConfigError(f"{field} {text}", pair, "allowed: NAME@KEY=VALUE[@KEY=VALUE...]")
+        if key == LABEL:
+            if not value.strip():
+                raise ConfigError(f"{field} {text}", pair, "allowed: a non-empty label")
+            label = value.strip()
+        else:
+            raw[key] = value
+    opts = dict(base.get(name, {})) if base else {}
+    if raw:
+        opts.update(parse(name, raw, where=f"{field} {text}", text=True, build=False))
+    if extra:
+        opts.update(parse(name, dict(extra), where="--set", text=True, build=False))
+    # the merged set, built once: range checks that span sources (t_a <= t_p) see it whole
+    opts = parse(name, opts, where=f"{field} {text}" + (" with --set" if extra else ""), text=False)
+    if not label:
+        label = text if pairs and raw else name
+    return ControllerSpec(name, tuple(opts.items()), label)
+
+
+def parse_controllers(text: str | Sequence[str] | None, default: Iterable[str], *,
+                      base: Mapping[str, Mapping[str, Any]] | None = None) -> tuple[ControllerSpec, ...]:
+    """``"pid,fldb,mpc@applied_horizon=0.01"`` (or a list of such) as specs; None gives ``default``.
+
+    Each item is a :func:`parse_spec`; ``base`` holds the ``[controller.NAME]`` options of
+    ``--config``, applied to every spec of that name.
+    """
     if text is None:
         names = list(default)
     elif isinstance(text, str):
-        names = [n.strip() for n in text.split(",") if n.strip()]
+        names = split_specs(text)
     else:
-        names = [n.strip() for part in text for n in part.split(",") if n.strip()]
+        names = [n for part in text for n in split_specs(part)]
     if not names:
         raise ConfigError("--controllers", text, "allowed: a comma-separated list of controller names")
-    specs = tuple(ControllerSpec(n) for n in dict.fromkeys(names))
+    specs = tuple(parse_spec(n, base=base) for n in dict.fromkeys(names))
     check_controllers(specs)
     return specs
