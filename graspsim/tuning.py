@@ -265,15 +265,18 @@ def compare_pso_grid(
     noise: tuple[float, float] = DEFAULT_NOISE,
     sample_period: float | None = None,
     workers: int = 1,
+    pid_options=None,
 ) -> dict:
     """PSO and grid search on the same cost and noise: both optima, J, evaluations, seconds.
+
+    ``pid_options``: :class:`controllers.pid.PIDOptions` of the tuned controller (both searches).
 
     ``relative_gain_difference`` is |g_pso - g_grid| / |g_grid| per gain, and
     ``grid_spacing`` the grid step per gain, to judge "almost equivalent" (Sec. IV-A):
     gains that differ by less than one grid step are as close as the grid can tell.
     """
     common = dict(bounds=bounds, seed=seed, backend=backend, noise=noise, sample_period=sample_period,
-                  workers=workers)
+                  workers=workers, pid_options=pid_options)
     pso = tune_pid(scenario, n_particles=n_particles, iterations=iterations, **common)
     grid = grid_search_pid(scenario, points_per_axis=points_per_axis, **common)
     lo, hi = _as_bounds(bounds)

@@ -9,7 +9,8 @@ from graspsim.commands.common import add_noise_options, add_scenario_options, sc
 
 def add_parser(sub):
     p = sub.add_parser("crosscheck", help="run controllers on both backends and print the largest deviations")
-    p.add_argument("--controllers", nargs="+", help="controllers to check (default: every registered one)")
+    p.add_argument("--controllers", nargs="+",
+                   help="controllers to check (default: every registered one); variants as in map: mpc@applied_horizon=0.1")
     add_noise_options(p)
     add_scenario_options(p)
     p.add_argument("--tissue-callback", default="native", help="mujoco tissue force: native | python")
@@ -19,16 +20,18 @@ def add_parser(sub):
 
 
 def main(args) -> int:
+    from dataclasses import replace
+
+    from graspsim.commands.common import controller_tables
     from graspsim.controllers import available
     from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
-    from graspsim.errors import ConfigError
+    from graspsim.experiments.sweep import check_controllers, parse_controllers
 
-    names = args.controllers or list(available())
-    for name in names:
-        if name not in available():
-            raise ConfigError("--controllers", name, "allowed: " + ", ".join(available()))
+    specs = parse_controllers(args.controllers, available(), base=controller_tables(args))
     scenario = scenario_from_args(args)
-    rows = [compare(n, scenario, plant_options={"tissue_callback": args.tissue_callback}) for n in names]
+    check_controllers(specs, "--controllers", scenario)
+    rows = [replace(compare(s.name, scenario, plant_options={"tissue_callback": args.tissue_callback},
+                            options=dict(s.options)), controller=s.label) for s in specs]
     if args.json:
         print(json.dumps({
             "input_noise": scenario.noise.input_pct, "output_noise": scenario.noise.output_pct, "seed": scenario.seed,

@@ -16,8 +16,9 @@ DEFAULT_CONTROLLERS = ("pid", "fldb", "olopt", "mpc")
 
 def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
     """--controllers, --seeds, --backend, --out, --workers, --scheduler, --seeds-per-task, --no-progress."""
-    p.add_argument("--controllers", help="comma-separated controller names (default: " + ",".join(DEFAULT_CONTROLLERS)
-                   + ")")
+    p.add_argument("--controllers", help="comma-separated controllers (default: " + ",".join(DEFAULT_CONTROLLERS)
+                   + "); a variant takes options after @: mpc@applied_horizon=0.01@prediction_horizon=2, "
+                   "named by @label=NAME (default: the text as written)")
     p.add_argument("--seeds", type=positive_int, default=default_seeds,
                    help=f"noise seeds 0..N-1 per controller and condition (default {default_seeds})")
     p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
@@ -30,11 +31,20 @@ def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
-def controllers_from_args(args, default=DEFAULT_CONTROLLERS):
-    """The controller specs of ``--controllers`` (comma-separated names), or ``default``."""
-    from graspsim.experiments.sweep import parse_controllers
+def controllers_from_args(args, default=DEFAULT_CONTROLLERS, scenario=None):
+    """The controller specs of ``--controllers`` (comma-separated specs), or ``default``.
 
-    return parse_controllers(args.controllers if args.controllers is not None else list(default), default)
+    The ``[controller.NAME]`` tables of ``--config`` apply to every spec of that name; with
+    ``scenario`` each spec is also checked against it (:func:`check_controllers`), before any run.
+    """
+    from graspsim.commands.common import controller_tables
+    from graspsim.experiments.sweep import check_controllers, parse_controllers
+
+    specs = parse_controllers(args.controllers if args.controllers is not None else list(default), default,
+                              base=controller_tables(args))
+    if scenario is not None:
+        check_controllers(specs, "--controllers", scenario)
+    return specs
 
 
 def check_backend(name: str) -> str:
@@ -99,8 +109,8 @@ def main(args) -> int:
 
     inputs = noisemap.parse_levels(args.input_levels, "--input-noise")
     outputs = noisemap.parse_levels(args.output_levels, "--output-noise")
-    specs = controllers_from_args(args)
     scenario = scenario_from_args(args)
+    specs = controllers_from_args(args, scenario=scenario)
     plan = SweepPlan(
         controllers=specs,
         scenario=scenario,
@@ -157,9 +167,22 @@ def write_map_figures(folder: Path, result: dict, names, inputs, outputs, prefix
                                  f"{'output' if conv == 'measured' else 'state'})")
 
 
+def short_names(names, width: int = 6) -> dict[str, str]:
+    """Distinct names of at most ``width`` characters for a grid: the names if they fit, else their
+    first ``width`` characters if those are distinct, else A, B, C... (a legend is printed)."""
+    if all(len(n) <= width for n in names):
+        return {n: n for n in names}
+    cut = {n: n[:width] for n in names}
+    if len(set(cut.values())) == len(names):
+        return cut
+    return {n: (chr(ord("A") + i) if i < 26 else f"C{i}") for i, n in enumerate(names)}
+
+
 def print_map(result: dict, names, inputs, outputs, out) -> None:
     cells = {(c["input_noise"], c["output_noise"]): c for c in result["cells_measured"]}
-    short = {n: n[:5] for n in names}
+    short = short_names(names)
+    if any(short[n] != n for n in names):
+        print("controllers: " + ", ".join(f"{short[n]} = {n}" for n in names))
     print("winner by mean J (state term on the measured output); '*' = significant (paired test, alpha 0.05)")
     print("out\\in " + " ".join(f"{x:>7g}" for x in inputs))
     for o in reversed(outputs):

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from graspsim.commands.common import add_scenario_options, atomic_dir, positive_int, write_json
+from graspsim.commands.common import add_scenario_options, add_set_option, atomic_dir, positive_int, write_json
 from graspsim.commands.map import add_sweep_options, check_backend, run_sweep
 
 
@@ -17,7 +17,10 @@ def add_parser(sub):
     p.add_argument("--applied-horizons", default="0.1,0.5,1", help="t_a values in s, each <= t_p (default 0.1,0.5,1)")
     p.add_argument("--conditions", default="none,input,both",
                    help="noise conditions: none, input, output, both (5 %%, as in Sec. V; default none,input,both)")
-    p.add_argument("--reference", default="olopt", help="controller drawn as the reference ('' for none)")
+    p.add_argument("--reference", default="olopt",
+                   help="controller drawn as the reference ('' for none), optionally with options: "
+                        "olopt@control_interval=0.005")
+    add_set_option(p, "MPC at every (t_p, t_a) (not the horizons)")
     p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd) of one seed per (t_p, t_a, condition)")
     p.add_argument("--rerun-stride", type=positive_int, default=10, help="log every N-th sample (default 10)")
     add_sweep_options(p, default_out="out/mpc_study", default_seeds=3)
@@ -43,7 +46,9 @@ def main(args) -> int:
     from graspsim.experiments import mpc_study, reproduce
     from graspsim.experiments.outputs import versions
     from graspsim.experiments.store import write_csv
-    from graspsim.experiments.sweep import SweepPlan, check_controllers
+    from graspsim.commands.common import controller_tables, print_options, set_options
+    from graspsim.controllers.options import parse
+    from graspsim.experiments.sweep import SweepPlan, check_controllers, parse_spec
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
@@ -55,14 +60,23 @@ def main(args) -> int:
     for c in conds:
         if c not in reproduce.CONDITIONS:
             raise ConfigError("--conditions", c, "allowed: " + ", ".join(reproduce.CONDITIONS))
-    reference = args.reference or None
-    specs, pairs = mpc_study.specs(tps, tas, reference=reference)
+    if args.list_options:
+        print_options("mpc")
+        return 0
+    tables = controller_tables(args)
+    mpc_options = {**tables.get("mpc", {}), **parse("mpc", set_options(args), where="--set", text=True, build=False)}
+    for swept, flag in (("prediction_horizon", "--prediction-horizons"), ("applied_horizon", "--applied-horizons")):
+        if swept in mpc_options:
+            raise ConfigError(f"mpc option {swept}", mpc_options[swept],
+                              f"allowed: not set for mpc-study, which sweeps it (use {flag})")
+    reference = parse_spec(args.reference, base=tables, field="--reference") if args.reference else None
+    specs, pairs = mpc_study.specs(tps, tas, reference=reference, options=mpc_options)
     if not pairs:
         raise ConfigError("--applied-horizons", args.applied_horizons, "allowed: at least one t_a <= some t_p")
-    check_controllers(specs, "--reference")
-    for s in specs:  # options checked by MPC itself (e.g. t_a a multiple of its control interval)
-        s.make()
     scenario = scenario_from_args(args)
+    for s in specs:  # options checked by MPC itself (e.g. t_a a multiple of its control interval)
+        check_controllers([s], "--set" if s.name == "mpc" else "--reference", scenario)
+    reference = reference.label if reference else None
     cells = {c: reproduce.CONDITIONS[c] for c in conds}
     plan = SweepPlan(controllers=tuple(specs), scenario=scenario, cells=tuple(cells.values()),
                      seeds=tuple(range(args.seeds)), backend=check_backend(args.backend),

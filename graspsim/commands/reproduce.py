@@ -48,8 +48,8 @@ def main(args) -> int:
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
-    specs = controllers_from_args(args, DEFAULT_CONTROLLERS)
     scenario = scenario_from_args(args)
+    specs = controllers_from_args(args, DEFAULT_CONTROLLERS, scenario=scenario)
     backend = check_backend(args.backend)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         from graspsim.errors import ConfigError

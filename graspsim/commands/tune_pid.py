@@ -5,8 +5,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from graspsim.errors import ConfigError
+
 from graspsim.commands.common import (
     add_scenario_options,
+    add_set_option,
     natural,
     number,
     percent,
@@ -32,14 +35,39 @@ def add_parser(sub):
     p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="threads per swarm batch")
     p.add_argument("--skip-grid", action="store_true", help="PSO only")
     p.add_argument("--out", type=Path, help="also write the JSON here")
+    add_set_option(p, "the tuned PID other than its gains (derivative=velocity, filter_ratio=5...)")
     add_scenario_options(p)
     return p
 
 
+def pid_options_from_args(args):
+    """The PIDOptions of ``[controller.pid]`` and ``--set``; the gains are what is tuned, so refused."""
+    from dataclasses import asdict
+
+    from graspsim.commands.common import controller_tables, set_options
+    from graspsim.controllers import make
+    from graspsim.controllers.options import check, parse
+    from graspsim.controllers.pid import PIDGains
+
+    opts = {**controller_tables(args).get("pid", {}), **parse("pid", set_options(args), where="--set", text=True,
+                                                              build=False)}
+    for key in opts:
+        if key in asdict(PIDGains()):
+            raise ConfigError(f"pid option {key}", opts[key], "allowed: not set for tune-pid, which tunes the gains "
+                                                              "(use --kp/--ki/--kd LO HI for the search box)")
+    check("pid", opts, where="--set")
+    return make("pid", **opts).options
+
+
 def main(args) -> int:
     from graspsim.tuning import compare_pso_grid, tune_pid
-    from graspsim.errors import ConfigError
 
+    if args.list_options:
+        from graspsim.commands.common import print_options
+
+        print_options("pid")
+        return 0
+    pid_options = pid_options_from_args(args)
     for name in ("kp", "ki", "kd"):
         lo, hi = getattr(args, name)
         if not (0 <= lo < hi):
@@ -48,11 +76,14 @@ def main(args) -> int:
     scenario = scenario_from_args(args)
     bounds = (tuple(args.kp), tuple(args.ki), tuple(args.kd))
     common = dict(bounds=bounds, seed=args.seed, noise=(args.tune_input_noise, args.tune_output_noise),
-                  sample_period=args.tune_sample_period, workers=args.workers)
+                  sample_period=args.tune_sample_period, workers=args.workers, pid_options=pid_options)
     if args.skip_grid:
         result = {"pso": tune_pid(scenario, n_particles=args.particles, iterations=args.iterations, **common).summary()}
     else:
         result = compare_pso_grid(scenario, n_particles=args.particles, iterations=args.iterations,
                                   points_per_axis=args.points, **common)
+    from dataclasses import asdict
+
+    result["pid_options"] = asdict(pid_options)
     print_json_result(result, args.out)
     return 0

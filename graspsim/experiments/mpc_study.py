@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import statistics
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 from graspsim.experiments import stats
 from graspsim.experiments.store import cost_field
@@ -25,17 +25,23 @@ def mpc_label(tp: float, ta: float) -> str:
 
 
 def specs(prediction_horizons: Sequence[float], applied_horizons: Sequence[float],
-          *, reference: str | None = "olopt") -> tuple[list[ControllerSpec], list[tuple[float, float]]]:
-    """MPC specs for every (t_p, t_a) with t_a <= t_p, plus the open-loop reference spec."""
+          *, reference: str | ControllerSpec | None = "olopt",
+          options: Mapping[str, Any] | None = None) -> tuple[list[ControllerSpec], list[tuple[float, float]]]:
+    """MPC specs for every (t_p, t_a) with t_a <= t_p, plus the reference spec (a name or a spec).
+
+    ``options`` are MPC options every point shares (``--set``, ``[controller.mpc]``); they may not
+    hold the two horizons the study sweeps.
+    """
+    base = dict(options or {})
     out, pairs = [], []
     for tp in prediction_horizons:
         for ta in applied_horizons:
             if ta <= tp * (1 + 1e-12):
-                out.append(ControllerSpec.of("mpc", label=mpc_label(tp, ta), prediction_horizon=float(tp),
-                                             applied_horizon=float(ta)))
+                out.append(ControllerSpec.of("mpc", label=mpc_label(tp, ta), **{
+                    **base, "prediction_horizon": float(tp), "applied_horizon": float(ta)}))
                 pairs.append((float(tp), float(ta)))
     if reference:
-        out.append(ControllerSpec(reference))
+        out.append(reference if isinstance(reference, ControllerSpec) else ControllerSpec(reference))
     return out, pairs
 
 

@@ -110,12 +110,13 @@ def _count(items) -> dict[str, int]:
 def format_table(summary: Mapping[str, Any], controllers: Sequence[str], n_seeds: int) -> str:
     """The table as text, one block per convention."""
     lines = []
+    width = max([11, *(len(n) for n in controllers)])  # variant labels (mpc@applied_horizon=0.1) fit
     interval_note = ("95 % t-interval over seeds" if n_seeds > 1
                      else "one seed: no interval (run with --seeds N > 1 for one)")
     for conv, title in (("measured", "state term on the MEASURED output (the paper's numbers imply this)"),
                         ("true", "state term on the TRUE state")):
         lines.append(f"J of Eq. 4, {title}; mean of {n_seeds} seed(s), {interval_note}")
-        lines.append(f"{'condition':<9} {'controller':<11} {'mean J':>10} {'95% interval':>25} "
+        lines.append(f"{'condition':<9} {'controller':<{width}} {'mean J':>10} {'95% interval':>25} "
                      f"{'paper':>10} {'ratio':>7}  notes")
         for cond, block in summary[conv].items():
             for name in controllers:
@@ -128,7 +129,7 @@ def format_table(summary: Mapping[str, Any], controllers: Sequence[str], n_seeds
                 ratio = f"{e['ratio']:.2f}" if e["ratio"] is not None and math.isfinite(e["ratio"]) else "-"
                 note = "" if e["n_diverged"] == 0 else f"{e['n_diverged']}/{e['n']} runs diverged or failed"
                 mean = f"{e['mean']:.3e}" if math.isfinite(e["mean"]) else "inf"
-                lines.append(f"{cond:<9} {name:<11} {mean:>10} {ivl:>25} {paper:>10} {ratio:>7}  {note}")
+                lines.append(f"{cond:<9} {name:<{width}} {mean:>10} {ivl:>25} {paper:>10} {ratio:>7}  {note}")
             m = block["ranking_matches"]
             verdict = {True: "matches", False: "DIFFERS", None: "n/a"}[m]
             lines.append(f"{'':<9} ranking ours: {' < '.join(block['ranking'])}; paper: "
