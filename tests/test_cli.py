@@ -40,11 +40,22 @@ def test_corner_shape_is_a_choice(capsys):
 
 
 def test_toml_config_sets_the_tissue(tmp_path, capsys):
+    from graspsim.controllers import make
+    from graspsim.params import TissueParams
+    from graspsim.presets import Scenario
+    from graspsim.reference import ReferenceSpec
+    from graspsim.runner import run
+
     cfg = tmp_path / "c.toml"
     cfg.write_text("[tissue]\nalpha = 30.0\n[reference]\nt_final = 12.0\n")
-    assert main(["run", "--config", str(cfg), "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["J"] > 0
+    assert main(["run", "--controller", "pid", "--config", str(cfg), "--json"]) == 0
+    toml = json.loads(capsys.readouterr().out)["J"]
+    # the same tissue and reference set from Python: equal, exactly (same configuration, same code)
+    stiff = Scenario(tissue=TissueParams(alpha=30.0), reference_spec=ReferenceSpec(t_final=12.0))
+    assert toml == run(make("pid"), stiff).cost.total
+    # and the tissue did change the run (the liver's alpha is 25 N)
+    liver = Scenario(reference_spec=ReferenceSpec(t_final=12.0))
+    assert toml != run(make("pid"), liver).cost.total
 
 
 @pytest.mark.parametrize(

@@ -182,7 +182,7 @@ def print_map(result: dict, names, inputs, outputs, out) -> None:
     cells = {(c["input_noise"], c["output_noise"]): c for c in result["cells_measured"]}
     short = short_names(names)
     if any(short[n] != n for n in names):
-        print("controllers: " + ", ".join(f"{short[n]} = {n}" for n in names))
+        print("controllers: " + ", ".join(f"{short[n]}: {n}" for n in names))
     print("winner by mean J (state term on the measured output); '*' = significant (paired test, alpha 0.05)")
     print("out\\in " + " ".join(f"{x:>7g}" for x in inputs))
     for o in reversed(outputs):

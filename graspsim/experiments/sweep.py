@@ -107,12 +107,15 @@ class ControllerSpec:
     options: tuple[tuple[str, Any], ...] = ()
     """Constructor keyword options, as sorted (name, value) pairs of JSON values."""
     label: str = ""
-    """Name in tables and figures; default the registry name."""
+    """Name in tables and figures; default the registry name, with its options as in
+    ``--controllers``: ``pid@kp=500``."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "options", tuple(sorted((str(k), v) for k, v in self.options)))
         if not self.label:
-            object.__setattr__(self, "label", self.name)
+            from graspsim.controllers.options import format_value
+
+            object.__setattr__(self, "label", self.name + "".join(f"@{k}={format_value(v)}" for k, v in self.options))
 
     @classmethod
     def of(cls, name: str, *, label: str = "", **options: Any) -> "ControllerSpec":
