@@ -24,8 +24,12 @@ COLORS = {"pid": "tab:red", "fldb": "tab:green", "olopt": "tab:blue", "mpc": "ta
 LABELS = {"pid": "PID", "fldb": "FLDB", "olopt": "OLOPT", "mpc": "MPC", "feedforward": "feedforward"}
 
 
+_OTHER_COLORS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black", "gold", "navy")
+"""For controllers outside COLORS (variants such as ``mpc@applied_horizon=0.1``): none of COLORS' colours."""
+
+
 def _color(name: str, i: int) -> str:
-    return COLORS.get(name, f"C{i % 10}")
+    return COLORS.get(name, _OTHER_COLORS[i % len(_OTHER_COLORS)])
 
 
 def figure_tissue_reference(scenario, path: str | Path) -> None:
