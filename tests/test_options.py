@@ -328,3 +328,19 @@ def test_mpc_study_takes_shared_options_and_refuses_the_swept_ones(tmp_path):
     assert all(dict(s.options)["estimator"] == "measurement" for s in specs[:2])
     proc = _cli(["mpc-study", "--set", "prediction_horizon=2", "--out", str(tmp_path / "m")], cwd=tmp_path)
     assert proc.returncode == 2 and "--prediction-horizons" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_mpc_study_records_shared_options_and_the_reference_label(tmp_path):
+    out = tmp_path / "m"
+    proc = _cli(["mpc-study", "--prediction-horizons", "0.5", "--applied-horizons", "0.5", "--conditions", "none",
+                 "--seeds", "1", "--reference", "fldb@label=deadbeat@settling_time=0.2", "--set",
+                 "estimator=measurement", "--workers", "1", "--no-progress", "--out", str(out), *SHORT_ARGS],
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads((out / "results.json").read_text())
+    assert {c["label"]: c["options"] for c in res["config"]["controllers"]} == {
+        "mpc_tp0.5_ta0.5": {"applied_horizon": 0.5, "estimator": "measurement", "prediction_horizon": 0.5},
+        "deadbeat": {"settling_time": 0.2}}
+    ref = res["measured"]["reference"]["none"]["deadbeat"]
+    assert ref == run(make("fldb", settling_time=0.2), SHORT).costs["measured"].total
+    assert "reference none: deadbeat" in proc.stdout
