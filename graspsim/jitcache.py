@@ -20,7 +20,11 @@ from functools import lru_cache
 from pathlib import Path
 
 import numba
-from numba.core.caching import CacheImpl, UserProvidedCacheLocator
+from numba.core import caching
+
+# numba 0.60 names these with a leading underscore; later releases without
+CacheImpl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
+UserProvidedCacheLocator = getattr(caching, "UserProvidedCacheLocator", None) or caching._UserProvidedCacheLocator
 
 _PACKAGE = Path(__file__).resolve().parent
 
