@@ -180,7 +180,7 @@ def test_numpy_casadi_and_numba_rates_agree_on_random_states(t):
     rng = np.random.default_rng(4)
     x, u = random_states(t, rng)
     f = D.casadi_dynamics(t, **JAW)
-    k = D.kernels(t.model)
+    k = D.kernels(t)
     prm = t.packed()
     numpy_rates = D.dynamics(x.T, u, t, **JAW).T
     for i in range(x.shape[0]):

@@ -8,7 +8,9 @@ A tissue model is one module under :mod:`graspsim.tissues` that defines
   value and what is allowed), defaults with their source;
 * ``force(p, v, z, prm)``: the force [N] the tissue pushes back on the jaw with, at
   jaw position ``p`` [m] (penetration, > 0 into the tissue), jaw velocity ``v``
-  [m/s] and internal states ``z`` (indexable, length ``n_internal``);
+  [m/s] and internal states ``z``: ``len(z) == n_internal`` and ``z[i]`` (a numpy array of
+  rows, a tuple in compiled code, a list of symbols in CasADi), so a model loops over
+  ``range(len(z))``: in compiled code that count is a constant and the loop unrolls;
 * ``internal_rate(i, p, v, z, prm)``: dz_i/dt, the rate of internal state ``i``;
 * ``MODEL``, the :class:`TissueModel` entry that the registry
   (:mod:`graspsim.tissues`) collects.

@@ -31,10 +31,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 from numba.extending import register_jitable
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from graspsim.errors import ConfigError
-from graspsim.tissues import get, model_of
-from graspsim.tissues.base import TissueModel, TissueRecord, jaw_acceleration
+from graspsim.tissues import model_of
+from graspsim.tissues.base import TissueRecord, jaw_acceleration
 
 
 def n_states(tissue: TissueRecord) -> int:
@@ -89,7 +90,7 @@ def casadi_dynamics(tissue: TissueRecord, *, mass: float, damping: float):
     model, prm, nx = model_of(tissue), tissue.packed(), n_states(tissue)
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u")
-    p, v, z = x[0], x[1], x[2:]
+    p, v, z = x[0], x[1], [x[2 + i] for i in range(nx - 2)]
     with warnings.catch_warnings():
         # np.exp on a symbol follows CasADi's "legacy" rule: casadi.exp of the symbol (as tissue.py)
         warnings.simplefilter("ignore", FutureWarning)
@@ -107,7 +108,8 @@ def casadi_force(tissue: TissueRecord):
     x = ca.SX.sym("x", n_states(tissue))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
-        f = model.force(x[0], x[1], x[2:], prm)
+        z = [x[2 + i] for i in range(tissue.n_internal)]
+        f = model.force(x[0], x[1], z, prm)
     return ca.Function("force", [x], [f], ["x"], ["F"])
 
 
@@ -119,6 +121,7 @@ class Kernels(NamedTuple):
 
     ``rates`` and ``rk4_step`` are ``register_jitable`` (for other compiled code, e.g. a
     closed loop); ``rates_njit`` and ``simulate_njit`` are ``njit`` entry points for Python.
+    All four are specialised to one state size nx = 2 + n_internal.
     """
 
     rates: Callable
@@ -132,20 +135,24 @@ class Kernels(NamedTuple):
     """``simulate_njit(x0, forces, h, substeps, mass, damping, prm) -> xs (N+1, nx)``."""
 
 
-def _make_kernels(force_fn, rate_fn) -> Kernels:
+def _make_kernels(force_fn, rate_fn, n_internal: int) -> Kernels:
+    # The state size is a compile-time constant of each kernel and z is handed to the model
+    # as a fixed-size tuple, so the models' loops over len(z) and the loops here unroll
+    # (with a run-time size the QLV step took 3x longer: tissues report).
+    nx = 2 + n_internal
+
     @register_jitable(inline="always")
     def rates(x, u, mass, damping, prm, out):
         p = x[0]
         v = x[1]
-        z = x[2:]
+        z = to_fixed_tuple(x[2:], n_internal)
         out[0] = v
         out[1] = jaw_acceleration(v, u, force_fn(p, v, z, prm), mass, damping)
-        for i in range(x.shape[0] - 2):
+        for i in range(n_internal):
             out[2 + i] = rate_fn(i, p, v, z, prm)
 
     @register_jitable(inline="always")
     def rk4_step(x, u, h, mass, damping, prm, work):
-        nx = x.shape[0]
         k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
         # the stages in the order and the arithmetic of graspsim.integrator.rk4_step
         rates(x, u, mass, damping, prm, k1)
@@ -169,7 +176,6 @@ def _make_kernels(force_fn, rate_fn) -> Kernels:
 
     @njit
     def simulate_njit(x0, forces, h, substeps, mass, damping, prm):
-        nx = x0.shape[0]
         xs = np.empty((forces.shape[0] + 1, nx))
         x = x0.copy()
         work = np.empty((5, nx))
@@ -183,15 +189,20 @@ def _make_kernels(force_fn, rate_fn) -> Kernels:
     return Kernels(rates, rk4_step, rates_njit, simulate_njit)
 
 
-_KERNELS: dict[str, Kernels] = {}
+_KERNELS: dict[tuple, Kernels] = {}
 
 
-def kernels(model: TissueModel | str) -> Kernels:
-    """The compiled plant of ``model`` (a registry entry or its name), built once per process."""
-    model = get(model) if isinstance(model, str) else model
-    if model.name not in _KERNELS:
-        _KERNELS[model.name] = _make_kernels(model.force, model.internal_rate)
-    return _KERNELS[model.name]
+def kernels(tissue: TissueRecord) -> Kernels:
+    """The compiled plant of ``tissue``'s model and state size, built once per process.
+
+    The kernels are specialised to the state size 2 + n_internal: their ``x`` and ``work``
+    must have that many columns (:func:`simulate` checks).
+    """
+    model = model_of(tissue)
+    key = (model.name, model.force, model.internal_rate, tissue.n_internal)
+    if key not in _KERNELS:
+        _KERNELS[key] = _make_kernels(model.force, model.internal_rate, tissue.n_internal)
+    return _KERNELS[key]
 
 
 def simulate(
@@ -220,7 +231,7 @@ def simulate(
     """
     x0 = tissue.rest_state() if x0 is None else np.asarray(x0, dtype=float)
     _check_state(x0, tissue)
-    k = kernels(model_of(tissue))
+    k = kernels(tissue)
     return k.simulate_njit(
         np.ascontiguousarray(x0, dtype=np.float64),
         np.ascontiguousarray(forces, dtype=np.float64),

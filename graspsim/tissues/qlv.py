@@ -96,8 +96,13 @@ class QLVParams(TissueRecord):
         return 1.0 - math.fsum(self.g)
 
     def packed(self) -> np.ndarray:
-        """``prm = [alpha, beta, g_inf, g_1..g_n, tau_1..tau_n]`` (length 3 + 2n)."""
-        return np.array([self.alpha, self.beta, self.g_inf, *self.g, *self.tau], dtype=np.float64)
+        """``prm = [alpha, beta, g_inf, g_1..g_n, 1/tau_1..1/tau_n]`` (length 3 + 2n).
+
+        The relaxation rates 1/tau_i [1/s] rather than tau_i: a multiplication in the RK4's
+        inner loop instead of a division (with divisions the compiled QLV step took 2x longer).
+        """
+        rates = [1.0 / t for t in self.tau]
+        return np.array([self.alpha, self.beta, self.g_inf, *self.g, *rates], dtype=np.float64)
 
     def relaxation(self, t):
         """G(t) = g_inf + sum g_i exp(-t/tau_i), dimensionless, for ``t`` [s] >= 0."""
@@ -108,18 +113,16 @@ class QLVParams(TissueRecord):
 @register_jitable(inline="always")
 def force(p, v, z, prm):
     """g_inf F_e(p) + sum_i g_i z_i in [N], F_e the exponential law of Eq. 1."""
-    n = (len(prm) - 3) // 2
     f = prm[2] * tissue_force(p, prm[0], prm[1])
-    for i in range(n):
+    for i in range(len(z)):
         f = f + prm[3 + i] * z[i]
     return f
 
 
 @register_jitable(inline="always")
 def internal_rate(i, p, v, z, prm):
-    """z_i' = alpha beta exp(beta p) v - z_i / tau_i in [N/s]."""
-    n = (len(prm) - 3) // 2
-    return tissue_stiffness(p, prm[0], prm[1]) * v - z[i] / prm[3 + n + i]
+    """z_i' = alpha beta exp(beta p) v - z_i / tau_i in [N/s] (prm holds 1/tau_i)."""
+    return tissue_stiffness(p, prm[0], prm[1]) * v - z[i] * prm[3 + len(z) + i]
 
 
 MODEL = TissueModel(
