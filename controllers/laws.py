@@ -7,7 +7,6 @@ Every function here is plain Python on floats and 1-D float64 arrays, marked
 
 from __future__ import annotations
 
-import numpy as np
 from numba.extending import register_jitable
 
 from graspsim.controllers.estimators import ekf_correct, ekf_predict
@@ -82,9 +81,19 @@ def table_ekf_law(params, state, row, y1, y2):
     return u
 
 
+KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF"}
+"""Every law kind :func:`evaluate` knows, by number."""
+
+ALLOWED_KINDS = "allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF)"
+
+
 @register_jitable(inline="always")
 def evaluate(kind, params, state, row, y1, y2):
-    """Dispatch on ``kind`` (one of TABLE, PID, FLDB)."""
+    """Dispatch on ``kind`` (one of :data:`KINDS`).
+
+    Raises:
+        ValueError: ``kind`` is not a known law, plain or compiled alike (never a NaN force).
+    """
     if kind == TABLE:
         return table_law(params, state, row, y1, y2)
     if kind == PID:
@@ -93,4 +102,4 @@ def evaluate(kind, params, state, row, y1, y2):
         return fldb_law(params, state, row, y1, y2)
     if kind == TABLE_EKF:
         return table_ekf_law(params, state, row, y1, y2)
-    return np.nan
+    raise ValueError("unknown law kind " + str(kind) + "; " + ALLOWED_KINDS)

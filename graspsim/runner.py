@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from graspsim.controllers import laws
 from graspsim.controllers.base import Controller
 from graspsim.cost import Cost, quadratic_cost
 from graspsim.errors import ConfigError, SimulationDiverged
@@ -201,6 +202,11 @@ def _run_fast(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, y
     while k < n:
         y = _measure(x, noise, k, measure_velocity)
         law = controller.compiled(k, k * dt, y)
+        if law is None or law.kind not in laws.KINDS:
+            # the compiled dispatch raises too; here the error also names the controller
+            kind = None if law is None else law.kind
+            raise ValueError(f"controller {controller.name!r} handed the compiled loop the law kind {kind!r} "
+                             f"at sample {k}; {laws.ALLOWED_KINDS}")
         k_end = min(int(law.valid_until), n)
         status = segment(
             law.kind, law.params, law.state, law.table, k, k_end, x,

@@ -110,3 +110,34 @@ def test_noise_of_the_wrong_length_is_refused(short):
     bad = draw_noise(NoiseSpec(1.0, 1.0), short.n_samples - 1, seed=0, tissue=short.tissue)
     with pytest.raises(ConfigError, match="noise"):
         run(make("feedforward"), short, noise=bad)
+
+
+class _UnknownLaw(_Runaway):
+    """A controller whose compiled law names a kind no law has."""
+
+    name = "unknown-law"
+
+    def compiled(self, k, t, y):
+        return CompiledLaw(99, np.zeros(1), np.zeros(1), self.table, self.table.shape[0])
+
+
+def test_unknown_law_kind_raises_on_both_paths(short):
+    # the dispatch itself, called as plain Python and compiled into the loop: an error naming
+    # the kind, never a NaN force
+    row = np.zeros(1)
+    with pytest.raises(ValueError, match=r"unknown law kind 99; allowed: 0 \(TABLE\)"):
+        laws.evaluate(99, np.zeros(1), np.zeros(1), row, 0.0, 0.0)
+    from graspsim.fastloop import ode_segment
+    from graspsim.plants import make_plant
+
+    plant = make_plant("ode", short)
+    plant.reset((0.0, 0.0))
+    _, plant_tuple, x = plant.compiled_step()
+    n = 3
+    z = np.zeros(n)
+    with pytest.raises(ValueError, match=r"unknown law kind 99; allowed: 0 \(TABLE\)"):
+        ode_segment(99, np.zeros(1), np.zeros(1), np.zeros((n, 1)), 0, n, x, z, z, z, True, 1.0, plant_tuple,
+                    np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
+    # the runner refuses it before the loop starts, naming the controller and the kind
+    with pytest.raises(ValueError, match=r"controller 'unknown-law' .*law kind 99 at sample 0"):
+        run(_UnknownLaw(), short, fast=True)
