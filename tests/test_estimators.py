@@ -94,16 +94,37 @@ def test_noise_free_estimate_tracks_the_true_state():
 
 
 def test_compiled_law_runs_the_same_filter(noisy_run):
-    """laws.evaluate(TABLE_EKF) applies the table and advances the very same filter."""
+    """The compiled loop's TABLE_EKF law applies the table and advances the very filter of the Python class.
+
+    The ODE loop of :mod:`graspsim.fastloop` (numba) runs 2000 samples under the run's noise;
+    the Python filter is fed the measurements and commands that loop recorded. Both call the
+    same ekf_correct/ekf_predict (compiled once, plain once): equal to round-off, 1e-12
+    relative (a few ulps of the ~1e-1..1e-10 entries; measured: exactly equal).
+    """
+    from graspsim.fastloop import OK, ode_segment
+    from graspsim.plants import make_plant
+
     sc, r = noisy_run
     ekf = ExtendedKalmanFilter(sc)
     state = initial_state(ekf.settings)
-    table = r.u_cmd[:, None]
-    for k in range(500):
-        u = laws.evaluate(laws.TABLE_EKF, ekf.params, state, table[k], r.y[k, 0], r.y[k, 1])
-        assert u == table[k, 0]
-        ekf.update(r.y[k, 0], r.u_cmd[k])
-    np.testing.assert_array_equal(state, ekf.state)
+    n = 2000
+    table = np.ascontiguousarray(r.u_cmd[:n, None])
+    plant = make_plant("ode", sc)
+    plant.reset((0.0, 0.0))
+    kind, plant_tuple, x = plant.compiled_step()
+    assert kind == "ode"
+    xs, ys, us, uas = np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n)
+    status = ode_segment(laws.TABLE_EKF, ekf.params, state, table, 0, n, x, r.noise.input[:n],
+                         r.noise.position[:n], r.noise.velocity[:n], True, 1.0, plant_tuple,
+                         xs, ys, us, uas)
+    assert status == OK  # ran to the end
+    np.testing.assert_array_equal(us, table[:, 0])  # the law applied the table
+    # the plant saw the same forces as in the run, so the same states and measurements
+    np.testing.assert_allclose(xs, r.x[: n + 1], rtol=0, atol=1e-15)
+    for k in range(n):
+        ekf.update(ys[k, 0], us[k])
+    assert not np.array_equal(state, initial_state(ekf.settings))  # the compiled filter moved
+    np.testing.assert_allclose(state, ekf.state, rtol=1e-12, atol=0)
 
 
 def test_settings_are_validated():
