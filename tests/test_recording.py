@@ -8,15 +8,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-pytest.importorskip("rerun")
-
-from graspsim.controllers import make  # noqa: E402
-from graspsim.presets import Conventions, Scenario  # noqa: E402
-from graspsim.reference import ReferenceSpec  # noqa: E402
-from graspsim.runner import run  # noqa: E402
-from graspsim.viz import recording  # noqa: E402
+from graspsim.controllers import make
+from graspsim.presets import Conventions, Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+from graspsim.viz import recording  # imports rerun, a hard dependency: a broken install fails here
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = Scenario(

@@ -67,9 +67,7 @@ SHORT = ["--hold-start", "0.5", "--hold-end", "1.0", "--ramp-down-end", "1.5", "
 
 def test_reproduce_command_end_to_end(tmp_path):
     """A 2-s grasp at 1 ms, 2 seeds, a 2 x 2 map: every output file, both conventions, the recording."""
-    from graspsim.controllers import available
-
-    names = [n for n in ("pid", "fldb", "feedforward") if n in available()]
+    names = ["pid", "fldb", "feedforward"]
     out, rrd = tmp_path / "rep", tmp_path / "rep.rrd"
     cmd = [sys.executable, "-m", "graspsim", "reproduce", "--controllers", ",".join(names), "--seeds", "2",
            "--map-seeds", "2", "--map-input-noise", "0,5", "--map-output-noise", "0,5", "--workers", "1",
@@ -99,10 +97,6 @@ def test_reproduce_command_end_to_end(tmp_path):
 
 def test_mpc_study_command(tmp_path):
     """Two (t_p, t_a) pairs on a 2-s grasp at 1 ms: the table, solve times from MPC's info, the claims."""
-    from graspsim.controllers import available
-
-    if "mpc" not in available():
-        pytest.skip("the mpc controller is not available")
     out = tmp_path / "mpc"
     cmd = [sys.executable, "-m", "graspsim", "mpc-study", "--prediction-horizons", "0.5", "--applied-horizons",
            "0.1,0.5", "--conditions", "none,input", "--seeds", "2", "--reference", "", "--workers", "1",
@@ -118,7 +112,15 @@ def test_mpc_study_command(tmp_path):
     assert by[("none", 0.1)]["solves_per_run"] == 20 and by[("none", 0.5)]["solves_per_run"] == 4
     assert all(p["solve_median_s"] > 0 for p in pts)
     assert (out / "mpc_study_measured.png").is_file()
-    assert info["measured"]["claims"]["smaller_ta_resists_noise"]["holds"] in (True, False)
+    # Sec. V-E: a shorter applied horizon resists input noise. Re-planning every 0.1 s instead of
+    # every 0.5 s corrects the drift 5x as often; measured mean J 1.2e-4 against 4.6e-4 (3.8x),
+    # lower on each of the 2 seeds. A broken claim check (or MPC) fails here.
+    claim = info["measured"]["claims"]["smaller_ta_resists_noise"]
+    assert by[("input", 0.1)]["mean"] < by[("input", 0.5)]["mean"]
+    assert claim["holds"] is True and claim["fraction"] == 1.0
+    assert [c["means"] for c in claim["evidence"]] == [[by[("input", 0.1)]["mean"], by[("input", 0.5)]["mean"]]]
+    # one t_p and no open-loop reference: the other claim cannot be judged, and says so
+    assert info["measured"]["claims"]["larger_tp_approaches_open_loop"]["holds"] is None
 
 
 @pytest.mark.slow

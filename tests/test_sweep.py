@@ -90,7 +90,7 @@ def test_divergence_is_recorded_as_inf(tmp_path):
 
 def test_dask_local_cluster_equals_local_run(tmp_path):
     """A real dask.distributed LocalCluster on loopback (2 worker processes) gives the local table exactly."""
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a hard dependency (dask[distributed]): a broken install fails, never skips
     from graspsim.experiments.sweep import DaskExecutor
 
     plan = _plan(cells=((0.0, 5.0), (5.0, 5.0)))
