@@ -19,6 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from graspsim.controllers import make
+from graspsim.errors import GraspsimError
 from graspsim.experiments.outputs import versions
 from graspsim.experiments.sweep import ControllerSpec, run_seeds
 from graspsim.presets import Scenario
@@ -31,14 +32,39 @@ QUICK_REFERENCE = ReferenceSpec(hold_start=0.5, hold_end=1.0, ramp_down_end=1.5,
 FEEDBACK = ("pid", "fldb")
 
 
-def _median_time(fn: Callable[[], Any], repeats: int) -> float:
-    fn()  # warm-up: compile, cache load, solver build
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
+class BenchFailed(GraspsimError, RuntimeError):
+    """A run or command that the benchmark times failed: no figure is reported for a broken run."""
+
+    def __init__(self, what: str, reason: str) -> None:
+        self.what = what
+        self.reason = reason
+        super().__init__(f"bench: {what} failed: {reason}; no figures reported")
+
+
+def _median_time(fn: Callable[[], Any], repeats: int, what: str = "a timed run") -> float:
+    """Median seconds of ``repeats`` calls after one warm-up; a call that raises is :class:`BenchFailed`."""
+    try:
+        fn()  # warm-up: compile, cache load, solver build
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+    except BenchFailed:
+        raise
+    except Exception as exc:  # any failure of the timed code: name it, never time a broken run
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise BenchFailed(what, f"{type(exc).__name__}: {first}") from exc
     return float(np.median(times))
+
+
+def _check_records(records, what: str) -> None:
+    """Sweep records of a timed batch must all have finished (status ok)."""
+    bad = [r for r in records if r.get("status") != "ok"]
+    if bad:
+        r = bad[0]
+        raise BenchFailed(what, f"{len(bad)} of {len(records)} runs did not finish "
+                                f"(seed {r.get('seed')}: {r.get('status')}: {r.get('message')})")
 
 
 def machine() -> dict[str, Any]:
@@ -62,12 +88,16 @@ def controller_runs(scenario: Scenario, controllers, *, repeats: int, python_loo
                             "mujoco_python_callback_run_s": {}}
     for name in controllers:
         # the compiled ODE run takes tens of ms: more repeats for a steady median
-        out["ode_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode"), 4 * repeats)
-        out["mujoco_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="mujoco"), repeats)
+        out["ode_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode"), 4 * repeats,
+                                              f"{name} on ode")
+        out["mujoco_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="mujoco"), repeats,
+                                                 f"{name} on mujoco")
         out["mujoco_python_callback_run_s"][name] = _median_time(
-            lambda: run(make(name), sc, backend="mujoco", plant_options={"tissue_callback": "python"}), 1)
+            lambda: run(make(name), sc, backend="mujoco", plant_options={"tissue_callback": "python"}), 1,
+            f"{name} on mujoco with the python callback")
         if python_loop:
-            out["python_loop_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode", fast=False), 1)
+            out["python_loop_run_s"][name] = _median_time(lambda: run(make(name), sc, backend="ode", fast=False), 1,
+                                                          f"{name} on ode, plain loop")
     return out
 
 
@@ -102,7 +132,7 @@ def mujoco_step_floor(scenario: Scenario) -> float:
         seg(laws.TABLE, z[:1], z[:1], table, 0, n, x, z, z, z, True, 1.0, plant,
             np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
 
-    return _median_time(go, 3)
+    return _median_time(go, 3, "bare mj_step floor")
 
 
 def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str, Any]:
@@ -112,8 +142,9 @@ def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str
     for w in workers:
         def batch():
             for name in FEEDBACK:
-                run_seeds(ControllerSpec.of(name), sc, range(n_seeds), workers=w)
-        seconds = _median_time(batch, 1)
+                _check_records(run_seeds(ControllerSpec.of(name), sc, range(n_seeds), workers=w),
+                               f"batch of {name} on {w} worker(s)")
+        seconds = _median_time(batch, 1, f"batch on {w} worker(s)")
         rates[str(w)] = len(FEEDBACK) * n_seeds / seconds
     eff = rates[str(workers[-1])] / (workers[-1] * rates[str(workers[0])]) if len(workers) > 1 else 1.0
     return {"batch_runs_per_s": rates, "batch_scaling_efficiency": eff, "batch_seeds": n_seeds}
@@ -132,7 +163,10 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
     warm = make("mpc", applied_horizon=applied_horizon)
     warm.reset(sc)  # builds (and caches) the solvers outside the timed run, as a real-time loop would
     t0 = time.perf_counter()
-    run(warm, sc, backend="ode")
+    try:
+        run(warm, sc, backend="ode")
+    except Exception as exc:
+        raise BenchFailed(f"mpc with applied_horizon={applied_horizon:g} s", f"{type(exc).__name__}: {exc}") from exc
     wall = time.perf_counter() - t0
     walls = np.array([s["wall_time"] for s in warm.solves if s.get("warm")]) * 1e3
     picked = range(0, len(warm.solves), max(1, cold_every))
@@ -170,15 +204,25 @@ def _peak_rss_of_tree(proc) -> float:
 
 
 def command_cost(argv: list[str]) -> tuple[float, float, int]:
-    """Wall time [s] and peak resident memory of the whole process tree [MiB] of ``graspsim argv``."""
+    """Wall time [s] and peak resident memory of the whole process tree [MiB] of ``graspsim argv``.
+
+    Raises:
+        BenchFailed: the command exited non-zero (its last line of stderr is in the message).
+    """
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "graspsim", *argv], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    peak = 0.0
-    while proc.poll() is None:
-        peak = max(peak, _peak_rss_of_tree(proc))
-        time.sleep(0.2)
-    return time.perf_counter() - t0, peak, proc.returncode
+    with tempfile.TemporaryFile(mode="w+") as err:  # a file, not a pipe: a chatty child never blocks
+        proc = subprocess.Popen([sys.executable, "-m", "graspsim", *argv], stdout=subprocess.DEVNULL, stderr=err)
+        peak = 0.0
+        while proc.poll() is None:
+            peak = max(peak, _peak_rss_of_tree(proc))
+            time.sleep(0.2)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            err.seek(0)
+            lines = [ln for ln in err.read().splitlines() if ln.strip()]
+            raise BenchFailed(f"`graspsim {argv[0]}`",
+                              f"exit code {proc.returncode}" + (f": {lines[-1].strip()}" if lines else ""))
+    return wall, peak, proc.returncode
 
 
 def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]:
