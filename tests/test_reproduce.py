@@ -123,6 +123,36 @@ def test_mpc_study_command(tmp_path):
     assert info["measured"]["claims"]["larger_tp_approaches_open_loop"]["holds"] is None
 
 
+def test_headline_ranking_is_the_papers_in_all_four_conditions(tmp_path):
+    """The headline claim, reduced but real: ``graspsim reproduce`` at the paper preset (the full
+    20 s at 0.1 ms, 200 000 steps per run, the paper's four controllers) with 3 seeds instead of 10
+    and no map ranks the controllers as the paper does in every condition, under both cost
+    conventions (~20 s on 2 loaded cores).
+
+    The closest call is 5 % output noise, OLOPT < MPC: MPC re-plans from the noisy estimate and
+    costs 0.04-0.14 % more on every one of seeds 0-9, so the ranking does not hang on the seeds.
+    Every mean is also within 3x of the paper's single trial (measured 0.44-1.21 on the
+    measured convention), so a ranking that matched by luck with broken costs would still fail.
+    """
+    out = tmp_path / "rep"
+    res = subprocess.run([sys.executable, "-m", "graspsim", "reproduce", "--seeds", "3", "--map-seeds", "0",
+                          "--workers", "1", "--out", str(out), "--no-progress"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    info = json.loads((out / "results.json").read_text())
+    assert info["seeds"] == [0, 1, 2]
+    scenario = info["config"]["table"]["scenario"]
+    assert scenario["conventions"]["sample_period"] == 1e-4 and scenario["reference_spec"]["t_final"] == 20.0
+    assert [c["name"] for c in info["config"]["table"]["controllers"]] == list(reproduce.PAPER_CONTROLLERS)
+    for conv in ("measured", "true"):
+        table = info["table"][conv]
+        assert {c: table[c]["ranking_matches"] for c in table} == {c: True for c in reproduce.CONDITIONS}, conv
+        assert all(table[c]["controllers"][n]["n"] == 3 and table[c]["controllers"][n]["n_diverged"] == 0
+                   for c in table for n in reproduce.PAPER_CONTROLLERS)
+    ratios = {(c, n): e["ratio"] for c, b in info["table"]["measured"].items() for n, e in b["controllers"].items()}
+    assert all(1 / 3 < r < 3 for r in ratios.values()), ratios
+
+
 @pytest.mark.slow
 def test_reproduce_defaults_rank_as_the_paper(tmp_path):
     """The main command on its defaults (~1 min on 2 cores): the ranking in every condition is the paper's."""
