@@ -8,6 +8,11 @@ from independent children of ``numpy.random.SeedSequence(seed)``, and the
 standard normal draws do not depend on the noise level: the same seed gives
 the same realisation, scaled, at every level and for every controller (common
 random numbers, so controllers can be compared seed by seed).
+
+Levels are capped at :data:`MAX_NOISE_PCT` = 100 %: a standard deviation as large
+as the full-scale value itself (50 N of input noise is the actuator's whole range;
+73.24 mm of position noise is the whole stroke). Beyond it the noise alone
+saturates the actuator or swamps the sensor, and nothing is left to compare.
 """
 
 from __future__ import annotations
@@ -16,8 +21,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graspsim.errors import ConfigError, require_nonnegative
+from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
+
+MAX_NOISE_PCT = 100.0
+"""Largest noise level in [%] of full scale: a standard deviation equal to the full-scale value."""
+
+NOISE_RANGE = f"allowed: a standard deviation in [0, {MAX_NOISE_PCT:g}] % of full scale"
+"""What a noise level may be, as the error messages say it."""
+
+
+def validate_noise_level(field: str, value: object) -> float:
+    """A noise level in [%]: a finite number in [0, :data:`MAX_NOISE_PCT`]."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not ok or not (0.0 <= float(value) <= MAX_NOISE_PCT):
+        raise ConfigError(field, value, NOISE_RANGE)
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -30,8 +49,8 @@ class NoiseSpec:
     """Output noise std in [%] of the maximum position (and of the maximum velocity)."""
 
     def __post_init__(self) -> None:
-        require_nonnegative("input_noise", self.input_pct)
-        require_nonnegative("output_noise", self.output_pct)
+        validate_noise_level("input_noise", self.input_pct)
+        validate_noise_level("output_noise", self.output_pct)
 
 
 @dataclass(frozen=True)

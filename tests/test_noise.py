@@ -47,3 +47,18 @@ def test_bad_noise_refused(kw):
 def test_bad_seed_refused():
     with pytest.raises(ConfigError, match="seed"):
         draw_noise(NoiseSpec(), 10, seed=-1, tissue=TissueParams())
+
+
+@pytest.mark.parametrize("level", [-1.0, 100.000001, 1e308, float("inf"), float("nan"), True, "5"])
+def test_noise_levels_outside_zero_to_full_scale_are_refused(level):
+    """Levels are standard deviations in [0, 100] % of full scale: anything else names the range."""
+    for kw, field in (({"input_pct": level}, "input_noise"), ({"output_pct": level}, "output_noise")):
+        with pytest.raises(ConfigError) as exc:
+            NoiseSpec(**kw)
+        assert exc.value.field == field and "[0, 100] % of full scale" in str(exc.value)
+
+
+def test_full_scale_noise_is_allowed_and_scaled():
+    """100 % input noise has the peak force as its std (to the sample's 1 % here)."""
+    d = draw_noise(NoiseSpec(100.0, 100.0), N, seed=1, tissue=TissueParams())
+    assert np.std(d.input) == pytest.approx(50.0, rel=0.01)

@@ -14,6 +14,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 from graspsim.errors import ConfigError
+from graspsim.footprint import check_run_fits
 from graspsim.noise import NoiseSpec
 from graspsim.params import CostWeights, TissueParams
 from graspsim.presets import PRESETS, Scenario, preset
@@ -32,10 +33,12 @@ def number(text: str) -> float:
 
 
 def percent(text: str) -> float:
-    """argparse type: a noise level in percent, >= 0."""
+    """argparse type: a noise level in percent, in [0, MAX_NOISE_PCT]."""
+    from graspsim.noise import MAX_NOISE_PCT, NOISE_RANGE
+
     value = number(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: a percentage >= 0")
+    if not 0 <= value <= MAX_NOISE_PCT:
+        raise argparse.ArgumentTypeError(f"got {text!r}; {NOISE_RANGE}")
     return value
 
 
@@ -113,7 +116,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         if name and target is not None:
             target[name] = value
     noise = NoiseSpec(getattr(args, "input_noise", 0.0), getattr(args, "output_noise", 0.0))
-    return Scenario(
+    scenario = Scenario(
         tissue=TissueParams(**tissue_kw),
         weights=CostWeights(**weight_kw),
         reference_spec=ReferenceSpec(**ref_kw),
@@ -121,6 +124,8 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         noise=noise,
         seed=getattr(args, "seed", 0),
     )
+    check_run_fits(scenario)  # refused before any work, with the size the run would need
+    return scenario
 
 
 CONTROLLER_TABLE = "controller"

@@ -24,6 +24,7 @@ import numpy as np
 from graspsim.errors import ConfigError
 from graspsim.experiments import stats
 from graspsim.experiments.store import cost_field
+from graspsim.noise import MAX_NOISE_PCT
 
 OPEN_LOOP = "olopt"
 FEEDBACK_LINEARIZATION = "fldb"
@@ -46,8 +47,8 @@ def parse_levels(text: str, field: str) -> tuple[float, ...]:
             levels = np.array([float(p) for p in text.split(",") if p.strip()])
     except ValueError:
         raise ConfigError(field, text, "allowed: START:STOP:COUNT (e.g. 0:10:11), a comma list, or one number") from None
-    if levels.size == 0 or not np.all(np.isfinite(levels)) or np.any(levels < 0):
-        raise ConfigError(field, text, "allowed: noise levels in % that are finite and >= 0")
+    if levels.size == 0 or not np.all(np.isfinite(levels)) or np.any(levels < 0) or np.any(levels > MAX_NOISE_PCT):
+        raise ConfigError(field, text, f"allowed: noise levels in [0, {MAX_NOISE_PCT:g}] % of full scale")
     out = tuple(dict.fromkeys(round(float(v), 9) for v in levels))
     return out
 
