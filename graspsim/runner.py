@@ -26,6 +26,7 @@ from graspsim.controllers.base import Controller
 from graspsim.cost import Cost, quadratic_cost
 from graspsim.errors import ConfigError, SimulationDiverged
 from graspsim.fastloop import OK, segment_for
+from graspsim.footprint import check_run_fits
 from graspsim.noise import NoiseDraw, draw_noise
 from graspsim.plants import PlantBackend, make_plant
 from graspsim.presets import Scenario
@@ -86,10 +87,13 @@ def run(
     """Run ``controller`` on ``backend`` over [0, t_final] of ``scenario``.
 
     Raises:
+        ConfigError: the run's arrays would not fit in the memory available
+            (:func:`graspsim.footprint.check_run_fits`), before anything is allocated.
         SimulationDiverged: the state became non-finite or |x1| exceeded the
             scenario's runaway position; the error names the time and the state.
     """
     t0 = _time.perf_counter()
+    check_run_fits(scenario)
     n = scenario.n_samples
     dt = scenario.conventions.sample_period
     t = np.arange(n + 1) * dt

@@ -101,6 +101,76 @@ def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix or "(root)"]
 
 
+SQLITE_HEADER = b"SQLite format 3\x00"
+"""The first 16 bytes of every SQLite 3 database file."""
+
+
+def _foreign(path: Path, field: str, why: str) -> ConfigError:
+    return ConfigError(
+        field, str(path),
+        f"allowed: a folder whose {path.name} is a graspsim result store, or has none; this file {why}. "
+        f"It was left untouched: move or delete it, or choose another {field}",
+    )
+
+
+def check_store_file(path: str | Path, *, field: str = "--out") -> None:
+    """Refuse, without writing to it, a file at ``path`` that is not a graspsim result store.
+
+    A missing or empty file is a new store. Anything else must be an intact SQLite
+    database (header and ``PRAGMA quick_check``) whose ``runs`` table has this
+    version's columns and whose ``meta`` holds a configuration (or, for a store
+    killed while it was being created, no configuration and no rows). Read
+    through a read-only connection: the file is never modified.
+
+    Raises:
+        ConfigError: ``field`` names the file, what is wrong with it and what to do.
+    """
+    path = Path(path)
+    if not path.exists():
+        return
+    if not path.is_file():
+        raise _foreign(path, field, "is not a file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(SQLITE_HEADER))
+    except OSError as exc:
+        raise _foreign(path, field, f"cannot be read ({exc.strerror})") from None
+    if not head:
+        return  # created but never written (killed at once): nothing to keep
+    if head != SQLITE_HEADER:
+        raise _foreign(path, field, "is not an SQLite database")
+    # read-only; with no write-ahead log beside it the file holds everything, and "immutable"
+    # reads it without creating the -shm/-wal files a WAL database would otherwise get
+    wal = path.with_name(path.name + "-wal")
+    mode = "mode=ro" if wal.exists() else "mode=ro&immutable=1"
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?{mode}", uri=True, timeout=30.0)
+    except sqlite3.Error as exc:
+        raise _foreign(path, field, f"cannot be opened as an SQLite database ({exc})") from None
+    try:
+        check = db.execute("PRAGMA quick_check").fetchone()
+        if check is None or check[0] != "ok":
+            detail = " ".join(str(check[0]).split()) if check else "no answer"  # one line
+            raise _foreign(path, field, f"is a damaged SQLite database ({detail[:200]})")
+        tables = {n for (n,) in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if not {"meta", "runs"} <= tables:
+            shown = ", ".join(sorted(tables)) or "none"
+            raise _foreign(path, field, f"is an SQLite database but not a graspsim result store (its tables: {shown})")
+        columns = tuple(r[1] for r in db.execute("PRAGMA table_info(runs)"))
+        if columns != FIELD_NAMES:
+            raise _foreign(path, field, "is a result store of another layout (its runs table has other columns; "
+                                        "written by another graspsim version?)")
+        if tuple(r[1] for r in db.execute("PRAGMA table_info(meta)")) != ("name", "value"):
+            raise _foreign(path, field, "is a result store of another layout (its meta table has other columns)")
+        meta = {n for (n,) in db.execute("SELECT name FROM meta")}
+        if "config" not in meta and db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] > 0:
+            raise _foreign(path, field, "holds result rows but no configuration")
+    except sqlite3.DatabaseError as exc:
+        raise _foreign(path, field, f"is a damaged SQLite database ({' '.join(str(exc).split())[:200]})") from None
+    finally:
+        db.close()
+
+
 class ResultStore:
     """SQLite store of result rows for one sweep configuration.
 
@@ -115,6 +185,7 @@ class ResultStore:
         self.path = Path(path)
         self.config = json.loads(canonical_json(config))
         self.config_hash = config_hash(self.config)
+        check_store_file(self.path, field=field)  # a foreign or damaged file is refused, never touched
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(self.path, timeout=30.0)
         self._db.execute("PRAGMA journal_mode=WAL")
