@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from graspsim.controllers import make
 from graspsim.presets import Conventions, Scenario
