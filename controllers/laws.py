@@ -86,6 +86,11 @@ KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF"}
 
 ALLOWED_KINDS = "allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF)"
 
+UNKNOWN_KIND = "unknown law kind; allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF)"
+"""The error of :func:`evaluate`: one constant string, because numba before 0.68 cannot lower a
+message built at run time inside compiled code (the runner names the offending kind before the
+loop starts, :func:`graspsim.runner.run`)."""
+
 
 @register_jitable(inline="always")
 def evaluate(kind, params, state, row, y1, y2):
@@ -102,4 +107,4 @@ def evaluate(kind, params, state, row, y1, y2):
         return fldb_law(params, state, row, y1, y2)
     if kind == TABLE_EKF:
         return table_ekf_law(params, state, row, y1, y2)
-    raise ValueError("unknown law kind " + str(kind) + "; " + ALLOWED_KINDS)
+    raise ValueError(UNKNOWN_KIND)

@@ -145,10 +145,10 @@ class _UnknownLaw(_Runaway):
 
 
 def test_unknown_law_kind_raises_on_both_paths(short):
-    # the dispatch itself, called as plain Python and compiled into the loop: an error naming
-    # the kind, never a NaN force
+    # the dispatch itself, called as plain Python and compiled into the loop: an error listing the
+    # known kinds, never a NaN force (the runner names the offending kind, below)
     row = np.zeros(1)
-    with pytest.raises(ValueError, match=r"unknown law kind 99; allowed: 0 \(TABLE\)"):
+    with pytest.raises(ValueError, match=r"unknown law kind; allowed: 0 \(TABLE\)"):
         laws.evaluate(99, np.zeros(1), np.zeros(1), row, 0.0, 0.0)
     from graspsim.fastloop import ode_segment
     from graspsim.plants import make_plant
@@ -158,7 +158,7 @@ def test_unknown_law_kind_raises_on_both_paths(short):
     _, plant_tuple, x = plant.compiled_step()
     n = 3
     z = np.zeros(n)
-    with pytest.raises(ValueError, match=r"unknown law kind 99; allowed: 0 \(TABLE\)"):
+    with pytest.raises(ValueError, match=r"unknown law kind; allowed: 0 \(TABLE\)"):
         ode_segment(99, np.zeros(1), np.zeros(1), np.zeros((n, 1)), 0, n, x, z, z, z, True, 1.0, plant_tuple,
                     np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
     # the runner refuses it before the loop starts, naming the controller and the kind
