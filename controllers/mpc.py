@@ -47,10 +47,26 @@ against the other controllers matches the paper's in all four conditions:
   its corrected estimate x_hat_{k|k}.
 
 (The true state is not offered: the runner does not pass it to controllers.)
+
+Solve mode (``mode``):
+
+* ``"converged"`` (default): every re-plan solves the NLP to ``tol``;
+* ``"rti"``: the real-time iteration of :mod:`graspsim.controllers.rti`, one SQP step (one
+  HPIPM QP) per re-plan from the previous solution shifted, after a converged first solve;
+  meant for re-planning every few samples (t_a << t_p), where consecutive problems differ
+  little. The registered variant ``mpc_rti`` is this mode re-planning every 1 ms (1 kHz, a
+  surgical robot's servo rate).
+
+Re-plan times. ``applied_horizon`` t_a is a whole number of sample periods; a multiple of
+``control_interval`` h puts every re-plan on the mesh of the first, a shorter one (1 ms
+against h = 10 ms) re-plans inside an interval: the new horizon starts at the re-plan time
+(its reference window comes from a table per phase of the re-plan times on the mesh) and
+the warm start is shifted by the whole intervals t_a spans (none for t_a < h).
 """
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import asdict
 from typing import Any
 
@@ -59,6 +75,7 @@ import numpy as np
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
+from graspsim.controllers.rti import HESSIANS, rti_solver
 from graspsim.controllers.transcription import SOLVERS, TranscriptionOptions, problem, samples_per_interval
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
@@ -67,6 +84,7 @@ PLAN_STATE_VALUES = 1_500_000
 """Budget of the planned state trajectories kept per run, in float64 values (12 MB): at most
 ``PLAN_STATE_VALUES // (3 (K+1))`` plans (every plan of a 20-s run re-planning every 10 ms)."""
 WARM_STARTS = ("primal_dual", "primal", "none")
+MODES = ("converged", "rti")
 
 
 def _intervals(field: str, horizon: float, control_interval: float) -> int:
@@ -84,7 +102,8 @@ class MPC(Controller):
 
     Args:
         prediction_horizon: t_p in [s] (paper: 1 s); a multiple of ``control_interval``.
-        applied_horizon: t_a in [s] (paper: 1 s); a multiple of ``control_interval``, <= t_p.
+        applied_horizon: t_a in [s] (paper: 1 s), <= t_p; a multiple of ``control_interval``, or
+            shorter than it (a whole number of sample periods: re-plans inside an interval).
         control_interval: h, the hold time of each planned force, in [s].
         input_limit: |u| <= input_limit [N] in each plan, or None (default: unconstrained, as OLOPT).
         terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2, e = x - x_r
@@ -94,7 +113,9 @@ class MPC(Controller):
         warm_start: ``"primal_dual"`` (shifted x, lam_g, lam_x), ``"primal"`` (x only) or ``"none"``.
         degree, scheme, tol, max_iter: collocation and solver settings.
         solver: ``"fatrop"`` (default: the fastest that equals cold IPOPT), ``"ipopt"`` or ``"sqp"``
-            (:data:`controllers.transcription.SOLVERS`).
+            (:data:`controllers.transcription.SOLVERS`); in ``"rti"`` mode it makes the first solve.
+        mode: ``"converged"`` or ``"rti"`` (one SQP iteration per re-plan, :mod:`controllers.rti`).
+        rti_hessian: the RTI's Hessian, ``"gauss_newton"`` or ``"exact"`` (:data:`controllers.rti.HESSIANS`).
     """
 
     has_compiled = True
@@ -115,6 +136,8 @@ class MPC(Controller):
         tol: float = 1e-10,
         max_iter: int = 500,
         solver: str = "fatrop",
+        mode: str = "converged",
+        rti_hessian: str = "gauss_newton",
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
         require_positive("applied_horizon", applied_horizon)
@@ -128,6 +151,11 @@ class MPC(Controller):
         require_choice("estimator", estimator, ESTIMATORS)
         require_choice("warm_start", warm_start, WARM_STARTS)
         require_choice("solver", solver, SOLVERS)
+        require_choice("mode", mode, MODES)
+        require_choice("rti_hessian", rti_hessian, HESSIANS)
+        if mode == "rti" and warm_start == "none":
+            raise ConfigError("warm_start", warm_start, "allowed: 'primal_dual' or 'primal' in mode 'rti' "
+                              "(each RTI step linearises at the previous solution)")
         if not isinstance(ekf, EKFSettings):
             raise ConfigError("ekf", ekf, "allowed: an EKFSettings")
         self.prediction_horizon = float(prediction_horizon)
@@ -137,12 +165,19 @@ class MPC(Controller):
         self.estimator = estimator
         self.ekf = ekf
         self.warm_start = warm_start
+        self.mode = mode
+        self.rti_hessian = rti_hessian
         self.transcription = TranscriptionOptions(
             control_interval=control_interval, degree=degree, scheme=scheme, terminal="free",
             tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"), solver=solver,
         )
         self.n_intervals = _intervals("prediction_horizon", prediction_horizon, control_interval)
-        self.n_applied_intervals = _intervals("applied_horizon", applied_horizon, control_interval)
+        ratio = applied_horizon / control_interval
+        self.n_applied_intervals = int(np.floor(ratio + 1e-9))
+        """Whole intervals the horizon moves per re-plan (the warm start's shift); 0 for t_a < h."""
+        if self.n_applied_intervals >= 1 and abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ConfigError("applied_horizon", applied_horizon,
+                              f"allowed: a multiple of control_interval = {control_interval:g} s, or less than it")
         self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
         self.solves: list[dict] = []
         self.plans: list[np.ndarray] = []
@@ -152,6 +187,7 @@ class MPC(Controller):
         ``_plan_state_every``-th solve, within :data:`PLAN_STATE_VALUES` (thinned by halves)."""
         self._plan_state_every = 1
         self._table = np.zeros((0, 1))
+        self._rti = None
 
     # ------------------------------------------------------------------ run
     def check(self, scenario) -> None:
@@ -159,12 +195,22 @@ class MPC(Controller):
             raise ConfigError("estimator", self.estimator,
                               "allowed: 'ekf' when only the position is measured")
         samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
+        self._samples_per_replan(scenario.conventions.sample_period)
+
+    def _samples_per_replan(self, dt: float) -> int:
+        """t_a / dt as a whole number, or ConfigError naming ``applied_horizon``."""
+        ratio = self.applied_horizon / dt
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+            raise ConfigError("applied_horizon", self.applied_horizon,
+                              f"allowed: a whole multiple of the sample period {dt:g} s")
+        return n
 
     def reset(self, scenario) -> None:
         self.check(scenario)
         dt = scenario.conventions.sample_period
         self._per = samples_per_interval(self.transcription.control_interval, dt)
-        self._n_applied = self.n_applied_intervals * self._per  # samples per re-plan
+        self._n_applied = self._samples_per_replan(dt)  # samples per re-plan
         self._n = scenario.n_samples
         self._reference = scenario.reference
         self._dt = dt
@@ -174,10 +220,12 @@ class MPC(Controller):
             problem(scenario.tissue, scenario.weights, self.n_intervals, self._cold)
             if self.transcription.warm_start else self._problem
         )
+        self._rti = rti_solver(self._problem, hessian=self.rti_hessian) if self.mode == "rti" else None
         # the reference at every collocation point of the run (and a horizon beyond), once per
-        # reset: each re-plan at sample k (a multiple of h) reads rows k/per .. k/per + K - 1
-        n_mesh = -(-self._n // self._per) + self.n_intervals
-        self._ref_table = self._problem.reference_table(self._reference, n_mesh)
+        # reset and phase: a re-plan at sample k reads rows k//per .. k//per + K - 1 of the
+        # table of phase k % per (re-plans on the mesh of t = 0: phase 0 only)
+        self._n_mesh = -(-self._n // self._per) + self.n_intervals
+        self._ref_tables = {0: self._problem.reference_table(self._reference, self._n_mesh)}
         self._table = np.zeros((self._n, 1))
         self._next = 0
         self._prev = None
@@ -205,14 +253,15 @@ class MPC(Controller):
         """Solve at sample k and write the applied part of the plan into table rows k.. ."""
         x0 = self._estimate(y)
         pr = self._problem if self._prev is not None else self._problem_cold
-        j = k // self._per  # re-plans fall on the mesh: k is a multiple of h / dt
-        ref = self._ref_table[j : j + self.n_intervals]
+        ref = self._ref_window(k)
         start = None
         if self._prev is not None and self.warm_start != "none":
             start = pr.shift(self._prev, self.n_applied_intervals)
             if self.warm_start == "primal":
                 start = {"x": start["x"]}
-        sol = pr.solve(
+        # RTI: one SQP step from the shifted previous solution; the first plan is solved to tol
+        solver = self._rti if (self._rti is not None and start is not None) else pr
+        sol = solver.solve(
             x0, ref, t0=t, x_final=self._terminal_reference(t),
             terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
         )
@@ -220,12 +269,14 @@ class MPC(Controller):
         self.plans.append(sol.u)
         self._keep_plan_state(sol)
         k1 = min(k + self._n_applied, self._n)
-        u = np.repeat(sol.u[: self.n_applied_intervals], self._per)
-        self._table[k:k1, 0] = u[: k1 - k]
+        n_used = -(-(k1 - k) // self._per)  # intervals of the plan applied (the first, for t_a < h)
+        self._table[k:k1, 0] = np.repeat(sol.u[:n_used], self._per)[: k1 - k]
         self.solves.append({
             "t": float(t), "wall_time": sol.stats["wall_time"], "iterations": sol.stats["iterations"],
             "status": sol.stats["status"], "objective": sol.objective, "warm": start is not None,
             "k": int(k), "x0": (float(x0[0]), float(x0[1])),
+            **{key: sol.stats[key] for key in ("prepare_time", "feedback_time", "qp_iterations")
+               if key in sol.stats},
         })
         self._next = k1
 
@@ -239,6 +290,15 @@ class MPC(Controller):
             # keep every other: the multiples of 2 * every
             self.plan_states = self.plan_states[::2]
             self._plan_state_every *= 2
+
+    def _ref_window(self, k: int) -> np.ndarray:
+        """(K, d, 3) reference samples of the horizon from sample k (:meth:`CollocationProblem.reference_samples`)."""
+        phase, j = k % self._per, k // self._per
+        table = self._ref_tables.get(phase)
+        if table is None:
+            table = self._ref_tables[phase] = self._problem.reference_table(
+                self._reference, self._n_mesh, offset=phase * self._dt)
+        return table[j : j + self.n_intervals]
 
     def _terminal_reference(self, t: float) -> tuple[float, float]:
         """x_r(t + t_p), the target of the terminal cost Phi (the reference rests at 0 after t_f)."""
@@ -255,8 +315,7 @@ class MPC(Controller):
         rec = self.solves[i]
         opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
         pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts)
-        j = rec["k"] // self._per
-        ref = self._ref_table[j : j + self.n_intervals]
+        ref = self._ref_window(rec["k"])
         return pr.solve(rec["x0"], ref, t0=rec["t"], x_final=self._terminal_reference(rec["t"]),
                         terminal_weights=self.terminal_weights, input_limit=self.input_limit)
 
@@ -304,6 +363,8 @@ class MPC(Controller):
             "estimator": self.estimator,
             "ekf": asdict(self.ekf) if self.estimator == "ekf" else None,
             "warm_start": self.warm_start,
+            "mode": self.mode,
+            "rti_hessian": self.rti_hessian if self.mode == "rti" else None,
             "transcription": asdict(self.transcription),
             "n_solves": len(self.solves),
             "solve_wall_time": {
@@ -314,3 +375,22 @@ class MPC(Controller):
             "iterations_total": int(iters.sum()),
             "solves": list(self.solves),
         }
+
+
+@register("mpc_rti")
+class MPCRTI(MPC):
+    """MPC at servo rate: real-time iteration (``mode="rti"``) re-planning every 1 ms (1 kHz).
+
+    Every option of :class:`MPC`; only the defaults of ``mode`` and ``applied_horizon`` differ.
+    """
+
+    _DEFAULTS = {"mode": "rti", "applied_horizon": 0.001}
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**{**self._DEFAULTS, **options})
+
+
+MPCRTI.__init__.__signature__ = inspect.signature(MPC.__init__).replace(parameters=[
+    p.replace(default=MPCRTI._DEFAULTS.get(p.name, p.default))
+    for p in inspect.signature(MPC.__init__).parameters.values()])
+"""MPC's keyword options with this variant's defaults (for the option parsers that read a signature)."""

@@ -225,6 +225,8 @@ class CollocationProblem:
         P_phi = ca.SX.sym("phi", 2)
         P_ref = ca.SX.sym("ref", 3 * d, K)
         p = ca.vertcat(P_x0, P_xf, P_phi, ca.vec(P_ref))
+        self.initial_state_parameters = slice(0, 2)
+        """Where x0 (m, m/s) sits in the NLP's parameter vector p."""
 
         # ---- constraints, stage by stage: [cont_0, coll_0, init, cont_1, coll_1, ...] (+ terminal) ----
         # continuity is written z_{k+1} - sum_r D_r z_kr ("gap closing" x_{k+1} - F(x_k, u_k), fatrop's form)
@@ -254,6 +256,10 @@ class CollocationProblem:
         nlp = {"x": w, "p": p, "f": obj, "g": ca.vertcat(*g)}
         self.ng = int(sum(gi.numel() for gi in g))
         self.nw = int(w.numel())
+        self.nlp = nlp
+        """The NLP as CasADi SX expressions, {x, p, f, g} (for methods built on it, e.g. RTI)."""
+        self.stage_structure = _stage_structure(K, d, self.ng)
+        """Stage sizes of the multi-stage layout: N, nx (N+1), nu (N), ng (N+1) in fatrop's terms."""
         self.solver = _nlpsol(nlp, options, K, d, self.ng)
         self._local = threading.local()
 
@@ -282,14 +288,15 @@ class CollocationProblem:
         ur = reference.steady_input(tc)
         return np.stack([x1r, x2r, ur], axis=-1)
 
-    def reference_table(self, reference: Reference, n_mesh: int) -> np.ndarray:
-        """(n_mesh, d, 3): :meth:`reference_samples` of intervals 0..n_mesh-1 of the mesh from t = 0.
+    def reference_table(self, reference: Reference, n_mesh: int, offset: float = 0.0) -> np.ndarray:
+        """(n_mesh, d, 3): :meth:`reference_samples` of intervals 0..n_mesh-1 of the mesh from t = ``offset``.
 
-        Rows j..j+K-1 are exactly ``reference_samples(reference, j h)`` up to round-off in the
-        times (the same points, (j + i + tau) h against j h + (i + tau) h): a re-planning
-        controller samples the reference once per run and slices it.
+        Rows j..j+K-1 are exactly ``reference_samples(reference, offset + j h)`` up to round-off in
+        the times (the same points, (j + i + tau) h against j h + (i + tau) h): a re-planning
+        controller samples the reference once per run (once per phase ``offset`` in [0, h) of
+        its re-plan times on the mesh) and slices it.
         """
-        tc = (np.arange(n_mesh)[:, None] + self.tau[None, 1:]) * self.h
+        tc = offset + (np.arange(n_mesh)[:, None] + self.tau[None, 1:]) * self.h
         tc = np.minimum(tc, reference.spec.t_final)
         x1r, x2r, _ = reference.evaluate(tc)
         ur = reference.steady_input(tc)
@@ -348,6 +355,37 @@ class CollocationProblem:
         Raises:
             SolverError: IPOPT did not report success; carries its ``return_status``.
         """
+        args = self.arguments(x0, ref_samples, x_final=x_final, terminal_weights=terminal_weights,
+                              input_limit=input_limit, start=start)
+        io = self._buffers()
+        for name, value in args.items():
+            io.inputs[name][:] = value
+        w0 = _time.perf_counter()
+        io.trigger()
+        wall = _time.perf_counter() - w0
+        res = {name: out.copy() for name, out in io.outputs.items()}
+        st = io.buffer.stats()
+        stats = {
+            "status": _status(self.options.solver, st),
+            "success": bool(st["success"]),
+            "iterations": int(st["iter_count"]),
+            "wall_time": wall,
+        }
+        if not st["success"]:
+            raise SolverError(self.options.solver, stats["status"], f"after {stats['iterations']} iterations")
+        return self.solution(res["x"], res["lam_g"], res["lam_x"], float(res["f"][0]), ref_samples, t0, stats)
+
+    def arguments(
+        self,
+        x0,
+        ref_samples: np.ndarray,
+        *,
+        x_final=(0.0, 0.0),
+        terminal_weights=(0.0, 0.0),
+        input_limit: float | None = None,
+        start: dict | None = None,
+    ) -> dict:
+        """The NLP solver's inputs (p, lbx, ubx, lbg, ubg, x0, lam_x0, lam_g0) of :meth:`solve`'s problem."""
         K, d = self.K, self.d
         ref = np.asarray(ref_samples, dtype=float)
         if ref.shape != (K, d, 3):
@@ -371,32 +409,23 @@ class CollocationProblem:
                 args["lam_g0"] = start["lam_g"]
             if "lam_x" in start:
                 args["lam_x0"] = start["lam_x"]
-        io = self._buffers()
-        for name, value in args.items():
-            io.inputs[name][:] = value
-        w0 = _time.perf_counter()
-        io.trigger()
-        wall = _time.perf_counter() - w0
-        res = {name: out.copy() for name, out in io.outputs.items()}
-        st = io.buffer.stats()
-        stats = {
-            "status": _status(self.options.solver, st),
-            "success": bool(st["success"]),
-            "iterations": int(st["iter_count"]),
-            "wall_time": wall,
-        }
-        if not st["success"]:
-            raise SolverError(self.options.solver, stats["status"], f"after {stats['iterations']} iterations")
-        x = np.asarray(res["x"]).ravel()
-        lam_g = np.asarray(res["lam_g"]).ravel()
-        lam_x = np.asarray(res["lam_x"]).ravel()
+        return args
+
+    def solution(self, x, lam_g, lam_x, f: float, ref_samples: np.ndarray, t0: float,
+                 stats: dict) -> CollocationSolution:
+        """The :class:`CollocationSolution` of the NLP's primal-dual point (x, lam_g, lam_x), objective ``f`` (scaled)."""
+        K, d = self.K, self.d
+        ref = np.asarray(ref_samples, dtype=float)
+        x = np.asarray(x, float).ravel()
+        lam_g = np.asarray(lam_g, float).ravel()
+        lam_x = np.asarray(lam_x, float).ravel()
         S = self.S
         Z = x[self._iZ] * S
         ZC = x[self._iZC].reshape(K, d, 2) * S
         U = x[self._iU]
         mu = lam_g[self._igc].reshape(K, d, 2)
         costate = mu / (S * self.obj_scale * self.B[1:, None])
-        stats["objective_scaled"] = float(res["f"][0])
+        stats = {**stats, "objective_scaled": float(f)}
         return CollocationSolution(
             t_mesh=t0 + np.arange(K + 1) * self.h,
             x_mesh=Z,
@@ -405,11 +434,19 @@ class CollocationProblem:
             u=U,
             u_ref_colloc=ref[:, :, 2].copy(),
             costate=costate,
-            objective=float(res["f"][0]) / self.obj_scale,
+            objective=float(f) / self.obj_scale,
             weights=self.B[1:].copy(),
             stats=stats,
             raw={"x": x, "lam_g": lam_g, "lam_x": lam_x},
         )
+
+
+def _stage_structure(K: int, d: int, ng: int) -> dict:
+    """Stage sizes of :class:`CollocationProblem`'s layout: state z_k (2), "control" (u_k, zc_k) (1 + 2d),
+    path rows coll_k (+ the initial state in stage 0, + the terminal rows in stage K)."""
+    ng_end = ng - (K * (2 + 2 * d) + 2)
+    return {"N": K, "nx": [2] * (K + 1), "nu": [1 + 2 * d] * K + [0],
+            "ng": [2 * d + 2] + [2 * d] * (K - 1) + [ng_end]}
 
 
 def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
@@ -426,9 +463,7 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
         fatrop = {"print_level": 0, "tolerance": tol, "max_iter": max_iter}
         if options.warm_start:
             fatrop.update({"mu_init": 1e-6})
-        ng_end = ng - (K * (2 + 2 * d) + 2)
-        opts = {"structure_detection": "manual", "N": K, "nx": [2] * (K + 1), "nu": [1 + 2 * d] * K + [0],
-                "ng": [2 * d + 2] + [2 * d] * (K - 1) + [ng_end], "equality": [True] * ng,
+        opts = {"structure_detection": "manual", **_stage_structure(K, d, ng), "equality": [True] * ng,
                 "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False}
         return ca.nlpsol("colloc", "fatrop", nlp, opts)
     opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter,
