@@ -93,7 +93,8 @@ class RTISolver:
         """True if the linearisation does not depend on x0 (the preparation/feedback split is exact)."""
         self._prep = ca.Function("rti_prepare", [w, p, lam], [H, grad, A])
         self._resid = ca.Function("rti_residual", [w, p], [g, f])
-        hpipm = {"mode": "speed", "iter_max": int(qp_max_iter)}
+        # "balance": "speed" stalls (iteration limit) once an input bound becomes active
+        hpipm = {"mode": "balance", "iter_max": int(qp_max_iter)}
         self._qp = ca.conic("rti_qp", "hpipm", {"h": H.sparsity(), "a": A.sparsity()},
                             {**problem.stage_structure, "hpipm": hpipm, "print_time": False,
                              "error_on_fail": False})

@@ -1,0 +1,221 @@
+"""Real-time iteration (controllers/rti.py) against the converged solves of the same NLP.
+
+The truth is the NLP solved to tolerance (fatrop, tol 1e-10, itself checked against cold IPOPT
+in tests/test_mpc.py) and, for the QP, a direct sparse solve of its KKT system (scipy), which
+HPIPM's Riccati recursion must reproduce. Speed figures are in ``graspsim bench`` only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
+
+from graspsim.controllers import make
+from graspsim.controllers.rti import RTISolver, rti_solver
+from graspsim.controllers.transcription import TranscriptionOptions, problem
+from graspsim.errors import ConfigError, SolverError
+from graspsim.presets import Conventions, Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+
+SHORT = ReferenceSpec(hold_start=0.5, hold_end=1.5, ramp_down_end=2.0, corner_width=0.15, t_final=3.0)
+COARSE = Conventions(sample_period=1e-3)
+CONDITIONS = [(0.0, 0.0), (5.0, 0.0), (0.0, 5.0), (5.0, 5.0)]
+"""The paper's four noise conditions (input %, output %), Sec. V."""
+
+
+@pytest.fixture(scope="module")
+def setup():
+    """The paper's MPC problem (t_p = 1 s, 100 intervals, Radau 3) solved at t = 0.3 s and 10 ms later.
+
+    The first plan starts at rest 11 mm behind the reference (a large correction, where the
+    tissue's exponential bends the problem most); the second from one interval along it with an
+    estimate error of (0.1 mm, 1 mm/s), warm-started from the first shifted by one interval.
+    """
+    sc = Scenario()
+    pr = problem(sc.tissue, sc.weights, 100, TranscriptionOptions(solver="fatrop", warm_start=True))
+    table = pr.reference_table(sc.reference, 300)
+    first = pr.solve((0.0, 0.0), table[30:130], t0=0.30)
+    x0 = first.x_mesh[1] + np.array([1e-4, 1e-3])  # one interval on, with an estimate error
+    start = pr.shift(first.raw, 1)
+    truth = pr.solve(x0, table[31:131], t0=0.31, start=start)
+    return pr, table[31:131], x0, start, truth
+
+
+def test_qp_step_equals_the_kkt_solve(setup):
+    """HPIPM's step is the solution of the equality-constrained QP's KKT system.
+
+    No bounds are active (unconstrained force), so the QP is the linear system
+    [H A^T; A 0] [dw; -lam] = [-grad f; -g]; solved by SuperLU it agrees with HPIPM's
+    interior point to 1e-7 in the scaled variables (HPIPM's residual tolerances, ~1e-8).
+    """
+    pr, ref, x0, start, _ = setup
+    rti = RTISolver(pr)
+    rti.prepare(ref, start=start, x0_guess=x0)
+    w = np.array(start["x"])
+    p = pr.arguments(x0, ref, start=start)["p"]
+    H = sps.csc_matrix(rti._prep(w, p, start["lam_g"])[0].sparse())
+    A = sps.csc_matrix(rti._prep(w, p, start["lam_g"])[2].sparse())
+    grad = np.array(rti._prep(w, p, start["lam_g"])[1]).ravel()
+    g = np.array(rti._resid(w, p)[0]).ravel()
+    kkt = sps.bmat([[H, A.T], [A, None]]).tocsc()
+    dw = spla.spsolve(kkt, np.concatenate([-grad, -g]))[: pr.nw]
+    sol = rti.feedback(x0, t0=0.31)
+    assert np.max(np.abs(dw)) > 1e-3  # a real step
+    np.testing.assert_allclose(sol.raw["x"] - w, dw, rtol=0, atol=1e-7)
+
+
+def test_one_step_from_the_shifted_plan_is_near_the_optimum(setup):
+    """One Gauss-Newton step from the shifted previous plan lands near the converged plan.
+
+    Measured: 1.5e-3 N in u (of 22 N), 5.7e-6 relative in J; allowed 5e-3 N and 1e-4. A second
+    step contracts at Gauss-Newton's linear rate (measured 2.8e-5 N, a factor 0.018; allowed
+    1e-4 N and a factor 0.1).
+    """
+    pr, ref, x0, start, truth = setup
+    rti = RTISolver(pr)
+    one = rti.solve(x0, ref, t0=0.31, start=start)
+    assert one.stats["success"] and one.stats["iterations"] == 1
+    e1 = np.max(np.abs(one.u - truth.u))
+    assert e1 < 5e-3
+    assert abs(one.objective - truth.objective) / truth.objective < 1e-4
+    two = rti.solve(x0, ref, t0=0.31, start=one.raw)
+    e2 = np.max(np.abs(two.u - truth.u))
+    assert e2 < 1e-4 and e2 < 0.1 * e1
+
+
+def test_exact_hessian_converges_quadratically(setup):
+    """With the Lagrangian's Hessian each step is Newton's: the error squares (up to a constant).
+
+    Measured errors in u: 3.5e-5 N, then 5.6e-11 N; required: e2 <= 1e3 e1^2 (in N) and
+    e2 < 1e-8 N (a linear rate like Gauss-Newton's, ~0.02 per step, would leave ~7e-7 N).
+    """
+    pr, ref, x0, start, truth = setup
+    rti = RTISolver(pr, hessian="exact")
+    one = rti.solve(x0, ref, t0=0.31, start=start)
+    two = rti.solve(x0, ref, t0=0.31, start=one.raw)
+    e1 = np.max(np.abs(one.u - truth.u))
+    e2 = np.max(np.abs(two.u - truth.u))
+    assert e2 < 1e-8 and e2 <= 1e3 * e1**2
+
+
+def test_converged_point_is_a_fixed_point(setup):
+    """At the NLP's solution the QP step is zero: the plan and the costates do not move.
+
+    The solution satisfies the KKT conditions to fatrop's 1e-10; the step is then of that
+    size (measured 8e-11 N and 2e-12 relative; allowed 1e-7 N in u, 1e-6 relative in the costates).
+    """
+    pr, ref, x0, _, truth = setup
+    sol = rti_solver(pr).solve(x0, ref, t0=0.31, start=truth.raw)
+    np.testing.assert_allclose(sol.u, truth.u, rtol=0, atol=1e-7)
+    scale = np.max(np.abs(truth.costate))
+    np.testing.assert_allclose(sol.costate, truth.costate, rtol=0, atol=1e-6 * scale)
+
+
+def test_preparation_does_not_need_the_state(setup):
+    """The split is exact: preparing with a wrong x0 and feeding back the right one is one solve."""
+    pr, ref, x0, start, _ = setup
+    rti = RTISolver(pr)
+    assert rti.split_exact
+    full = rti.solve(x0, ref, t0=0.31, start=start)
+    rti.prepare(ref, start=start, x0_guess=(0.02, -0.1))
+    split = rti.feedback(x0, t0=0.31)
+    np.testing.assert_allclose(split.raw["x"], full.raw["x"], rtol=0, atol=1e-12)
+    with pytest.raises(RuntimeError, match="before prepare"):
+        rti.feedback(x0)
+
+
+def test_input_limit_is_kept_by_the_step(setup):
+    """|u| <= 20 N (the unconstrained plan reaches 22.4 N): the QP's bounds keep the step's force
+    in range, and it lands near the converged constrained plan in one step although the active
+    set changes (measured 1.8e-2 N, the linearisation's error; allowed 5e-2 N)."""
+    pr, ref, x0, start, _ = setup
+    sol = rti_solver(pr).solve(x0, ref, t0=0.31, start=start, input_limit=20.0)
+    truth = pr.solve(x0, ref, t0=0.31, input_limit=20.0)
+    assert np.max(truth.u) > 20.0 - 1e-6  # the bound is active
+    assert np.max(sol.u) <= 20.0 + 1e-6
+    np.testing.assert_allclose(sol.u, truth.u, rtol=0, atol=5e-2)
+
+
+def test_options_are_validated(setup):
+    pr = setup[0]
+    with pytest.raises(ConfigError, match="hessian"):
+        RTISolver(pr, hessian="bfgs")
+    with pytest.raises(ConfigError, match="start"):
+        RTISolver(pr).solve((0.0, 0.0), setup[1])
+    with pytest.raises(ConfigError, match="mode"):
+        make("mpc", mode="fast")
+    with pytest.raises(ConfigError, match="warm_start"):
+        make("mpc", mode="rti", warm_start="none")
+    with pytest.raises(ConfigError, match="applied_horizon"):
+        make("mpc", applied_horizon=0.015)  # more than h = 10 ms and not a multiple of it
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE)
+    with pytest.raises(ConfigError, match="applied_horizon"):
+        make("mpc", applied_horizon=0.0015).reset(sc)  # not a whole number of 1-ms samples
+
+
+def test_replans_inside_an_interval_read_the_reference_at_their_own_time():
+    """Re-planning every 2 ms on a 10-ms mesh: each horizon's reference window is the reference
+    at that horizon's own collocation times (to round-off in the times, 1e-12)."""
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE)
+    c = make("mpc", applied_horizon=0.002)
+    run(c, sc)
+    assert c.info()["n_solves"] == 1500
+    for rec in c.solves[:7] + c.solves[500:505]:
+        want = c._problem.reference_samples(sc.reference, rec["t"])
+        np.testing.assert_allclose(c._ref_window(rec["k"]), want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("noise", CONDITIONS)
+def test_rti_cost_is_the_converged_cost_short(noise):
+    """RTI's J within 1 % of the converged MPC's at the same 10-ms re-plans (3-s grasp, 1-ms samples).
+
+    Same noise streams, same EKF; only the solve differs. Measured differences ~1e-6 relative.
+    """
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE).with_noise(*noise, seed=3)
+    conv = run(make("mpc", applied_horizon=0.01), sc)
+    rti = run(make("mpc", applied_horizon=0.01, mode="rti"), sc)
+    assert rti.controller_info["mode"] == "rti"
+    assert all(s["iterations"] == 1 for s in rti.controller_info["solves"][1:])
+    assert abs(rti.cost.total - conv.cost.total) <= 0.01 * conv.cost.total
+
+
+def test_mpc_rti_variant_at_1khz_plain_and_compiled_equal():
+    """The registered ``mpc_rti`` re-plans every 1 ms; both loop paths give the same numbers.
+
+    The two plants' RK4 round differently (~1e-16 m), and each RTI step is a linear solve of
+    that input: the forces agree to 1e-8 N, J to 1e-8 relative.
+    """
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE).with_noise(1.0, 2.0, seed=5)
+    a = run(make("mpc_rti"), sc, fast=True)
+    b = run(make("mpc_rti"), sc, fast=False)
+    assert a.controller_info["name"] == "mpc_rti"
+    assert a.controller_info["applied_horizon"] == 0.001
+    assert a.controller_info["n_solves"] == b.controller_info["n_solves"] == 3000
+    np.testing.assert_allclose(a.u_cmd, b.u_cmd, rtol=0, atol=1e-8)
+    assert abs(a.cost.total - b.cost.total) <= 1e-8 * a.cost.total
+
+
+def test_rti_failure_raises_solver_error():
+    """A QP that HPIPM cannot solve in its iteration limit is a SolverError, not a silent plan."""
+    sc = Scenario(reference_spec=SHORT, conventions=COARSE)
+    pr = problem(sc.tissue, sc.weights, 100, TranscriptionOptions(solver="fatrop", warm_start=True))
+    ref = pr.reference_table(sc.reference, 100)
+    sol = pr.solve((0.0, 0.0), ref)
+    rti = RTISolver(pr, qp_max_iter=1)
+    with pytest.raises(SolverError):
+        rti.solve((0.01, 0.0), ref, start=sol.raw)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("applied_horizon", [0.01, 0.001])
+@pytest.mark.parametrize("noise", CONDITIONS)
+def test_rti_cost_is_the_converged_cost_paper(noise, applied_horizon):
+    """Paper preset (20 s at 0.1 ms, ODE, seed 0): RTI's J within 1 % of the converged MPC's,
+    re-planning every 10 ms and every 1 ms (issue 11 §2). Measured: ~1e-6 relative."""
+    sc = Scenario().with_noise(*noise, seed=0)
+    conv = run(make("mpc", applied_horizon=applied_horizon), sc)
+    rti = run(make("mpc", applied_horizon=applied_horizon, mode="rti"), sc)
+    assert abs(rti.cost.total - conv.cost.total) <= 0.01 * conv.cost.total
