@@ -226,6 +226,8 @@ class MPC(Controller):
         # table of phase k % per (re-plans on the mesh of t = 0: phase 0 only)
         self._n_mesh = -(-self._n // self._per) + self.n_intervals
         self._ref_tables = {0: self._problem.reference_table(self._reference, self._n_mesh)}
+        x1r, x2r, _ = self._reference.evaluate(np.arange(self._n) * dt + self.prediction_horizon)
+        self._terminal_table = np.stack([x1r, x2r], axis=1)
         self._table = np.zeros((self._n, 1))
         self._next = 0
         self._prev = None
@@ -301,7 +303,15 @@ class MPC(Controller):
         return table[j : j + self.n_intervals]
 
     def _terminal_reference(self, t: float) -> tuple[float, float]:
-        """x_r(t + t_p), the target of the terminal cost Phi (the reference rests at 0 after t_f)."""
+        """x_r(t + t_p), the target of the terminal cost Phi (the reference rests at 0 after t_f).
+
+        Read from a table of every sample time of the run (one vectorised evaluation per reset:
+        at 1-ms re-plans a scalar evaluation per re-plan costs as much as the RTI step).
+        """
+        k = int(round(t / self._dt))
+        if abs(k * self._dt - t) <= 1e-9 * max(1.0, t) and 0 <= k < len(self._terminal_table):
+            x1r, x2r = self._terminal_table[k]
+            return float(x1r), float(x2r)
         x1r, x2r, _ = self._reference.evaluate(np.array(t + self.prediction_horizon))
         return float(x1r), float(x2r)
 

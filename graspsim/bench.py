@@ -7,6 +7,7 @@ one warm-up run (which pays numba's compile or cache load and any solver build).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import subprocess
@@ -192,6 +193,108 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
     }
 
 
+def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_every: int = 100) -> dict[str, Any]:
+    """RTI MPC (``mpc_rti``: t_p = 1 s, one HPIPM QP per re-plan) re-planning every ``applied_horizon``
+    over the whole run at 5 %/5 % noise: per-solve times and the run's wall time (issue 11 §2).
+
+    ``mpc_rti_solve_ms`` are the run's RTI steps (the first, converged plan excluded): the
+    whole step (``median``, ``p99``) and its feedback phase alone (the QP once x0 is known;
+    the preparation can run before the sample arrives). ``cost_rel_diff`` and
+    ``plan_max_abs_diff_N`` compare every ``check_every``-th step with the converged solve of
+    the very same problem (fatrop from the reference guess, :meth:`MPC.resolve`): what one
+    iteration leaves. ``mpc_1ms_run_wall_s`` is the wall time of the closed-loop run
+    (targets: p99 <= 1 ms, run faster than real time).
+    """
+    sc = scenario.with_noise(5.0, 5.0, seed=0)
+    c = make("mpc_rti", applied_horizon=applied_horizon)
+    c.reset(sc)  # builds (and caches) the NLP, the cold solver and the RTI's QP outside the timed run
+    t0 = time.perf_counter()
+    r = run(c, sc, backend="ode")
+    wall = time.perf_counter() - t0
+    steps = [i for i, s in enumerate(c.solves) if "qp_iterations" in s]
+    walls = np.array([c.solves[i]["wall_time"] for i in steps]) * 1e3
+    fb = np.array([c.solves[i]["feedback_time"] for i in steps]) * 1e3
+    prep = np.array([c.solves[i]["prepare_time"] for i in steps]) * 1e3
+    qpit = np.array([c.solves[i]["qp_iterations"] for i in steps])
+    rel, du = [], []
+    for i in steps[:: max(1, check_every)]:
+        ref = c.resolve(i, solver="fatrop")
+        rel.append(abs(c.solves[i]["objective"] - ref.objective) / max(abs(ref.objective), 1e-300))
+        du.append(float(np.max(np.abs(c.plans[i] - ref.u))))
+
+    def stat(a, f):
+        return float(f(a)) if a.size else float("nan")
+
+    t_final = scenario.reference_spec.t_final
+    return {
+        "mpc_rti_solve_ms": {
+            "median": stat(walls, np.median), "p99": stat(walls, lambda a: np.percentile(a, 99)),
+            "feedback_median": stat(fb, np.median), "feedback_p99": stat(fb, lambda a: np.percentile(a, 99)),
+            "prepare_median": stat(prep, np.median), "qp_iterations_median": stat(qpit, np.median),
+            "cost_rel_diff": float(np.max(rel)) if rel else float("nan"),
+            "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
+            "n_solves": len(c.solves), "n_checked": len(rel), "qp_solver": "hpipm", "hessian": c.rti_hessian,
+            "prediction_horizon_s": c.prediction_horizon, "n_intervals": c.n_intervals,
+            "applied_horizon_s": c.applied_horizon, "target_p99_ms": 1.0,
+        },
+        "mpc_1ms_run_wall_s": wall,
+        "mpc_1ms_run": {"t_final_s": t_final, "real_time_factor": wall / t_final, "J": r.cost.total,
+                        "n_replans": len(c.solves), "target_wall_s": t_final},
+    }
+
+
+def do_mpc_comparison(scenario: Scenario, *, n_problems: int = 100) -> dict[str, Any]:
+    """The same MPC problems solved by our collocation (fatrop) and by do-mpc (IPOPT), side by side.
+
+    The problems: ``n_problems`` consecutive 10-ms re-plans of the noise-free closed loop from
+    t = 0 (t_p = 1 s, 100 intervals, Radau 3; x0 of each is the previous plan one interval on),
+    each solver warm-started from its own previous solution. Reports both solve times and
+    both optimal costs (J / rho over the horizon), which must agree to 1e-6 relative
+    (``costs_agree``). do-mpc is an optional extra: without it the key says so and nothing fails.
+    """
+    from graspsim import dompc
+    from graspsim.controllers.transcription import problem
+
+    if not dompc.available():
+        return {"do_mpc": {"skipped": "do-mpc is not installed (pip install 'graspsim[compare]')"}}
+    from importlib.metadata import version
+
+    mpc = make("mpc")
+    pr = problem(scenario.tissue, scenario.weights, mpc.n_intervals, mpc.transcription)
+    cold = problem(scenario.tissue, scenario.weights, mpc.n_intervals,
+                   dataclasses.replace(mpc.transcription, warm_start=False))
+    t_build = time.perf_counter()
+    other = dompc.DoMPCProblem(pr, scenario.reference)
+    build = time.perf_counter() - t_build
+    ours_ms, theirs_ms, rel, du, objs = [], [], [], [], []
+    x0, prev = np.zeros(2), None
+    for i in range(n_problems):
+        t = i * pr.h
+        ref = pr.reference_samples(scenario.reference, t)
+        sol = (pr.solve(x0, ref, t0=t, start=pr.shift(prev, 1)) if prev is not None
+               else cold.solve(x0, ref, t0=t))
+        res = other.solve(x0, t)
+        if i > 0:  # warm solves only, on both sides
+            ours_ms.append(sol.stats["wall_time"] * 1e3)
+            theirs_ms.append(res["make_step_wall"] * 1e3)
+        f = sol.stats["objective_scaled"]
+        rel.append(abs(res["objective_scaled"] - f) / abs(f))
+        objs.append((f, res["objective_scaled"]))
+        du.append(float(np.max(np.abs(res["u"] - sol.u))))
+        prev, x0 = sol.raw, sol.x_mesh[1]
+    return {"do_mpc": {
+        "version": version("do-mpc"), "n_problems": n_problems,
+        "graspsim_solve_ms_median": float(np.median(ours_ms)) if ours_ms else float("nan"),
+        "graspsim_solver": mpc.transcription.solver,
+        "do_mpc_solve_ms_median": float(np.median(theirs_ms)) if theirs_ms else float("nan"),
+        "do_mpc_solver": "ipopt", "do_mpc_build_s": build,
+        "cost_rel_diff_max": float(np.max(rel)), "plan_max_abs_diff_N": float(np.max(du)),
+        "costs_agree": bool(np.max(rel) <= 1e-6),
+        "first_objective": {"graspsim": objs[0][0], "do_mpc": objs[0][1]},
+        "last_objective": {"graspsim": objs[-1][0], "do_mpc": objs[-1][1]},
+    }}
+
+
 def _peak_rss_of_tree(proc) -> float:
     import psutil
 
@@ -241,6 +344,8 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
         k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
+    out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100))
+    out.update(do_mpc_comparison(scenario, n_problems=5 if quick else 100))
     if skip_commands:
         out.update({"reproduce_wall_s": None, "reproduce_peak_mib": None, "map_wall_s": None, "map_peak_mib": None})
     else:
@@ -263,7 +368,8 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
 
 
 REQUIRED_KEYS = ("ode_run_s", "python_loop_run_s", "mujoco_run_s", "mujoco_python_callback_run_s",
-                 "batch_runs_per_s", "mpc_solve_ms", "mpc_10ms_run_wall_s", "reproduce_wall_s",
+                 "batch_runs_per_s", "mpc_solve_ms", "mpc_10ms_run_wall_s",
+                 "mpc_rti_solve_ms", "mpc_1ms_run_wall_s", "do_mpc", "reproduce_wall_s",
                  "reproduce_peak_mib", "map_wall_s", "map_peak_mib", "machine", "versions")
 """Top-level keys of the benchmark's JSON (issue 5 §1)."""
 
