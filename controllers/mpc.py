@@ -116,6 +116,8 @@ class MPC(Controller):
             (:data:`controllers.transcription.SOLVERS`); in ``"rti"`` mode it makes the first solve.
         mode: ``"converged"`` or ``"rti"`` (one SQP iteration per re-plan, :mod:`controllers.rti`).
         rti_hessian: the RTI's Hessian, ``"gauss_newton"`` or ``"exact"`` (:data:`controllers.rti.HESSIANS`).
+        rti_fallback: in ``"rti"`` mode, solve a re-plan whose QP fails to convergence instead of
+            stopping the run with a SolverError (counted in ``info()["rti_fallbacks"]``).
     """
 
     has_compiled = True
@@ -138,6 +140,7 @@ class MPC(Controller):
         solver: str = "fatrop",
         mode: str = "converged",
         rti_hessian: str = "gauss_newton",
+        rti_fallback: bool = True,
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
         require_positive("applied_horizon", applied_horizon)
@@ -167,6 +170,7 @@ class MPC(Controller):
         self.warm_start = warm_start
         self.mode = mode
         self.rti_hessian = rti_hessian
+        self.rti_fallback = bool(rti_fallback)
         self.transcription = TranscriptionOptions(
             control_interval=control_interval, degree=degree, scheme=scheme, terminal="free",
             tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"), solver=solver,
@@ -220,7 +224,8 @@ class MPC(Controller):
             problem(scenario.tissue, scenario.weights, self.n_intervals, self._cold)
             if self.transcription.warm_start else self._problem
         )
-        self._rti = rti_solver(self._problem, hessian=self.rti_hessian) if self.mode == "rti" else None
+        self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback)
+                     if self.mode == "rti" else None)
         # the reference at every collocation point of the run (and a horizon beyond), once per
         # reset and phase: a re-plan at sample k reads rows k//per .. k//per + K - 1 of the
         # table of phase k % per (re-plans on the mesh of t = 0: phase 0 only)
@@ -277,7 +282,7 @@ class MPC(Controller):
             "t": float(t), "wall_time": sol.stats["wall_time"], "iterations": sol.stats["iterations"],
             "status": sol.stats["status"], "objective": sol.objective, "warm": start is not None,
             "k": int(k), "x0": (float(x0[0]), float(x0[1])),
-            **{key: sol.stats[key] for key in ("prepare_time", "feedback_time", "qp_iterations")
+            **{key: sol.stats[key] for key in ("prepare_time", "feedback_time", "qp_iterations", "fallback")
                if key in sol.stats},
         })
         self._next = k1
@@ -375,6 +380,7 @@ class MPC(Controller):
             "warm_start": self.warm_start,
             "mode": self.mode,
             "rti_hessian": self.rti_hessian if self.mode == "rti" else None,
+            "rti_fallbacks": sum(1 for s in self.solves if s.get("fallback")),
             "transcription": asdict(self.transcription),
             "n_solves": len(self.solves),
             "solve_wall_time": {

@@ -50,6 +50,8 @@ from graspsim.controllers.transcription import CollocationProblem, CollocationSo
 from graspsim.errors import ConfigError, SolverError, require_choice
 
 HESSIANS = ("gauss_newton", "exact")
+QP_INF = 1e4
+"""What HPIPM takes for an infinite bound on a step (scaled states, N): see :class:`RTISolver`."""
 QP_SOLVERS = ("hpipm",)
 
 _HPIPM_STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded", 2: "Minimum_Step_Length",
@@ -65,6 +67,8 @@ class RTISolver:
         hessian: ``"gauss_newton"`` or ``"exact"`` (see the module docstring).
         qp_solver: ``"hpipm"`` (CasADi ``conic``).
         qp_max_iter: HPIPM's interior-point iteration limit per QP.
+        fallback: if the QP fails, solve that re-plan to convergence with the problem's own NLP
+            solver from the same start (``stats["fallback"]`` says so) instead of raising.
 
     :meth:`solve` has the signature of :meth:`CollocationProblem.solve` (``start`` is then
     required: the point to linearise at) and returns the same record; ``stats`` carries the
@@ -73,12 +77,13 @@ class RTISolver:
     """
 
     def __init__(self, problem: CollocationProblem, *, hessian: str = "gauss_newton",
-                 qp_solver: str = "hpipm", qp_max_iter: int = 50) -> None:
+                 qp_solver: str = "hpipm", qp_max_iter: int = 50, fallback: bool = False) -> None:
         require_choice("hessian", hessian, HESSIANS)
         require_choice("qp_solver", qp_solver, QP_SOLVERS)
         if not isinstance(qp_max_iter, int) or qp_max_iter < 1:
             raise ConfigError("qp_max_iter", qp_max_iter, "allowed: an integer >= 1")
         self.problem, self.hessian, self.qp_solver = problem, hessian, qp_solver
+        self.fallback = bool(fallback)
         nlp = problem.nlp
         w, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
         lam = ca.SX.sym("lam_g", g.shape[0])
@@ -93,10 +98,15 @@ class RTISolver:
         """True if the linearisation does not depend on x0 (the preparation/feedback split is exact)."""
         self._prep = ca.Function("rti_prepare", [w, p, lam], [H, grad, A])
         self._resid = ca.Function("rti_residual", [w, p], [g, f])
-        # "balance": "speed" stalls (iteration limit) once an input bound becomes active
+        # "balance": "speed" stalls (iteration limit) once an input bound becomes active.
+        # inf: HPIPM sees every variable's infinite bounds as boxes at +-inf; at CasADi's default
+        # (1e8) its interior point stalls at the iteration limit on some well-posed equality QPs
+        # (measured: 1 of ~1000 steps under 5 % input noise, and 10x the iterations at 1-ms
+        # re-plans), at 1e3-1e7 it takes its usual 3 iterations. The steps are in scaled states
+        # (O(1)) and in N (|du| < 100 N): boxes at 1e4 are never active.
         hpipm = {"mode": "balance", "iter_max": int(qp_max_iter)}
         self._qp = ca.conic("rti_qp", "hpipm", {"h": H.sparsity(), "a": A.sparsity()},
-                            {**problem.stage_structure, "hpipm": hpipm, "print_time": False,
+                            {**problem.stage_structure, "hpipm": hpipm, "inf": QP_INF, "print_time": False,
                              "error_on_fail": False})
         # Called directly through Function.buffer, the conic returns its first answer again on later
         # calls with new data (CasADi 3.8.2, measured); wrapped in an MX Function it does not.
@@ -202,7 +212,15 @@ class RTISolver:
             raise ConfigError("start", None, "allowed: a point to linearise at (RTI needs a warm start)")
         tp = self.prepare(ref_samples, start=start, x_final=x_final, terminal_weights=terminal_weights,
                           input_limit=input_limit, x0_guess=x0)
-        return self.feedback(x0, t0=t0, prepare_time=tp)
+        try:
+            return self.feedback(x0, t0=t0, prepare_time=tp)
+        except SolverError as err:
+            if not self.fallback:
+                raise
+            sol = self.problem.solve(x0, ref_samples, t0=t0, x_final=x_final, terminal_weights=terminal_weights,
+                                     input_limit=input_limit, start=start)
+            sol.stats.update({"fallback": True, "rti_status": err.status})
+            return sol
 
 
 class _BufferedCall:
@@ -244,9 +262,9 @@ class _ThreadState:
 _SOLVERS: dict = {}
 
 
-def rti_solver(problem: CollocationProblem, *, hessian: str = "gauss_newton") -> RTISolver:
-    """The :class:`RTISolver` of a built problem, cached per (problem, hessian): built once per structure."""
-    key = (id(problem), hessian)
+def rti_solver(problem: CollocationProblem, *, hessian: str = "gauss_newton", fallback: bool = False) -> RTISolver:
+    """The :class:`RTISolver` of a built problem, cached per (problem, hessian, fallback): built once per structure."""
+    key = (id(problem), hessian, bool(fallback))
     if key not in _SOLVERS:
-        _SOLVERS[key] = (problem, RTISolver(problem, hessian=hessian))
+        _SOLVERS[key] = (problem, RTISolver(problem, hessian=hessian, fallback=fallback))
     return _SOLVERS[key][1]
