@@ -203,7 +203,8 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     ``plan_max_abs_diff_N`` compare every ``check_every``-th step with the converged solve of
     the very same problem (fatrop from the reference guess, :meth:`MPC.resolve`): what one
     iteration leaves. ``mpc_1ms_run_wall_s`` is the wall time of the closed-loop run
-    (targets: p99 <= 1 ms, run faster than real time).
+    (targets: p99 <= 1 ms, run faster than real time). ``n_fallbacks`` counts the re-plans
+    whose QP failed and were solved to convergence instead (excluded from the step times).
     """
     sc = scenario.with_noise(5.0, 5.0, seed=0)
     c = make("mpc_rti", applied_horizon=applied_horizon)
@@ -233,7 +234,9 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
             "prepare_median": stat(prep, np.median), "qp_iterations_median": stat(qpit, np.median),
             "cost_rel_diff": float(np.max(rel)) if rel else float("nan"),
             "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
-            "n_solves": len(c.solves), "n_checked": len(rel), "qp_solver": "hpipm", "hessian": c.rti_hessian,
+            "n_solves": len(c.solves), "n_rti_steps": len(steps), "n_checked": len(rel),
+            "n_fallbacks": sum(1 for s in c.solves if s.get("fallback")),
+            "qp_solver": "hpipm", "hessian": c.rti_hessian,
             "prediction_horizon_s": c.prediction_horizon, "n_intervals": c.n_intervals,
             "applied_horizon_s": c.applied_horizon, "target_p99_ms": 1.0,
         },

@@ -178,6 +178,7 @@ def test_rti_cost_is_the_converged_cost_short(noise):
     conv = run(make("mpc", applied_horizon=0.01), sc)
     rti = run(make("mpc", applied_horizon=0.01, mode="rti"), sc)
     assert rti.controller_info["mode"] == "rti"
+    assert rti.controller_info["rti_fallbacks"] == 0  # every re-plan after the first was one QP
     assert all(s["iterations"] == 1 for s in rti.controller_info["solves"][1:])
     assert abs(rti.cost.total - conv.cost.total) <= 0.01 * conv.cost.total
 
@@ -199,7 +200,8 @@ def test_mpc_rti_variant_at_1khz_plain_and_compiled_equal():
 
 
 def test_rti_failure_raises_solver_error():
-    """A QP that HPIPM cannot solve in its iteration limit is a SolverError, not a silent plan."""
+    """A QP that HPIPM cannot solve in its iteration limit is a SolverError, not a silent plan
+    (MPC's ``rti_fallback``, on by default, solves that re-plan to convergence instead)."""
     sc = Scenario(reference_spec=SHORT, conventions=COARSE)
     pr = problem(sc.tissue, sc.weights, 100, TranscriptionOptions(solver="fatrop", warm_start=True))
     ref = pr.reference_table(sc.reference, 100)
@@ -207,6 +209,10 @@ def test_rti_failure_raises_solver_error():
     rti = RTISolver(pr, qp_max_iter=1)
     with pytest.raises(SolverError):
         rti.solve((0.01, 0.0), ref, start=sol.raw)
+    # with the fallback the re-plan is solved to convergence instead, and says so
+    fb = RTISolver(pr, qp_max_iter=1, fallback=True).solve((0.01, 0.0), ref, start=sol.raw)
+    assert fb.stats["fallback"] and fb.stats["rti_status"] == "Maximum_Iterations_Exceeded"
+    assert fb.stats["success"]
 
 
 @pytest.mark.slow
@@ -218,4 +224,5 @@ def test_rti_cost_is_the_converged_cost_paper(noise, applied_horizon):
     sc = Scenario().with_noise(*noise, seed=0)
     conv = run(make("mpc", applied_horizon=applied_horizon), sc)
     rti = run(make("mpc", applied_horizon=applied_horizon, mode="rti"), sc)
+    assert rti.controller_info["rti_fallbacks"] == 0
     assert abs(rti.cost.total - conv.cost.total) <= 0.01 * conv.cost.total

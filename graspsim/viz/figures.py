@@ -20,8 +20,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-COLORS = {"pid": "tab:red", "fldb": "tab:green", "olopt": "tab:blue", "mpc": "tab:purple", "feedforward": "tab:gray"}
-LABELS = {"pid": "PID", "fldb": "FLDB", "olopt": "OLOPT", "mpc": "MPC", "feedforward": "feedforward"}
+COLORS = {"pid": "tab:red", "fldb": "tab:green", "olopt": "tab:blue", "mpc": "tab:purple", "feedforward": "tab:gray",
+          "mpc_rti": "tab:pink"}
+LABELS = {"pid": "PID", "fldb": "FLDB", "olopt": "OLOPT", "mpc": "MPC", "feedforward": "feedforward",
+          "mpc_rti": "MPC (RTI, 1 kHz)"}
 
 
 _OTHER_COLORS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black", "gold", "navy")
