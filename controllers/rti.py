@@ -28,8 +28,9 @@ if a transcription ever made them depend on x0, :meth:`RTISolver.feedback` re-li
 Hessian (``hessian``): ``"gauss_newton"`` (default) takes H = d^2 f / dw^2, exact for the
 objective (the quadrature of Eq. 4 is quadratic in the scaled states and the force) and
 positive semi-definite, so every QP is convex; it drops the constraint curvature
-lam^T d^2 g, so the iteration contracts linearly instead of quadratically, which at one
-step per re-plan makes no measurable difference here (``tests/test_rti.py``). ``"exact"``
+lam^T d^2 g, so repeated steps contract linearly (measured factor ~0.02 per step) instead of
+quadratically; with one step per re-plan the closed loop's J stays within ~1e-5 of the
+converged MPC's (``tests/test_rti.py``, ``graspsim bench``). ``"exact"``
 takes the Hessian of the Lagrangian f + lam_g^T g (Newton's step; the QP can be non-convex
 far from a solution).
 
