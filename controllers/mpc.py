@@ -409,4 +409,5 @@ class MPCRTI(MPC):
 MPCRTI.__init__.__signature__ = inspect.signature(MPC.__init__).replace(parameters=[
     p.replace(default=MPCRTI._DEFAULTS.get(p.name, p.default))
     for p in inspect.signature(MPC.__init__).parameters.values()])
-"""MPC's keyword options with this variant's defaults (for the option parsers that read a signature)."""
+MPCRTI.__init__.__annotations__ = dict(MPC.__init__.__annotations__)
+"""MPC's keyword options, their types and this variant's defaults (what :mod:`controllers.options` reads)."""
