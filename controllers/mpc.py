@@ -181,7 +181,7 @@ class MPC(Controller):
         """Whole intervals the horizon moves per re-plan (the warm start's shift); 0 for t_a < h."""
         if self.n_applied_intervals >= 1 and abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise ConfigError("applied_horizon", applied_horizon,
-                              f"allowed: a multiple of control_interval = {control_interval:g} s, or less than it")
+                              f"allowed: a whole multiple of control_interval = {control_interval:g} s, or less than it")
         self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
         self.solves: list[dict] = []
         self.plans: list[np.ndarray] = []
