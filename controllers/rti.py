@@ -99,28 +99,32 @@ class RTISolver:
         """True if the linearisation does not depend on x0 (the preparation/feedback split is exact)."""
         self._prep = ca.Function("rti_prepare", [w, p, lam], [H, grad, A])
         self._resid = ca.Function("rti_residual", [w, p], [g, f])
-        # "balance": "speed" stalls (iteration limit) once an input bound becomes active.
+        # Two HPIPM set-ups: "speed" (0.8x "balance"'s CPU time, the same 3 iterations, steps to
+        # ~1e-10) for the QPs without bounds (equalities only: the default unconstrained force),
+        # "balance" once an input limit is set ("speed" stalls at the iteration limit once a bound
+        # becomes active). ("speed_abs", 0.55x, leaves errors up to 2e-4 in the step: not used.)
         # inf: HPIPM sees every variable's infinite bounds as boxes at +-inf; at CasADi's default
         # (1e8) its interior point stalls at the iteration limit on some well-posed equality QPs
         # (measured: 1 of ~1000 steps under 5 % input noise, and 10x the iterations at 1-ms
         # re-plans), at 1e3-1e7 it takes its usual 3 iterations. The steps are in scaled states
         # (O(1)) and in N (|du| < 100 N): boxes at 1e4 are never active.
-        hpipm = {"mode": "balance", "iter_max": int(qp_max_iter)}
-        self._qp = ca.conic("rti_qp", "hpipm", {"h": H.sparsity(), "a": A.sparsity()},
-                            {**problem.stage_structure, "hpipm": hpipm, "inf": QP_INF, "print_time": False,
-                             "error_on_fail": False})
-        # Called directly through Function.buffer, the conic returns its first answer again on later
-        # calls with new data (CasADi 3.8.2, measured); wrapped in an MX Function it does not.
-        syms = [ca.MX.sym(n, self._qp.sparsity_in(i)) for i, n in enumerate(self._qp.name_in())]
-        self._qp_call = ca.Function("rti_qp_call", syms, self._qp(*syms),
-                                    self._qp.name_in(), self._qp.name_out())
+        self._qp_calls = {}
+        for bounded, mode in ((False, "speed"), (True, "balance")):
+            qp = ca.conic("rti_qp", "hpipm", {"h": H.sparsity(), "a": A.sparsity()},
+                          {**problem.stage_structure, "hpipm": {"mode": mode, "iter_max": int(qp_max_iter)},
+                           "inf": QP_INF, "print_time": False, "error_on_fail": False})
+            # Called directly through Function.buffer, the conic returns its first answer again on
+            # later calls with new data (CasADi 3.8.2, measured); wrapped in an MX Function it does not.
+            syms = [ca.MX.sym(n, qp.sparsity_in(i)) for i, n in enumerate(qp.name_in())]
+            self._qp_calls[bounded] = ca.Function("rti_qp_call", syms, qp(*syms), qp.name_in(), qp.name_out())
+        self._qp = qp
         self._local = threading.local()
 
     def _state(self) -> "_ThreadState":
         """This thread's buffers and prepared point (a buffer owns one solver memory: one per thread)."""
         s = getattr(self._local, "s", None)
         if s is None:
-            s = self._local.s = _ThreadState(self._prep, self._resid, self._qp_call)
+            s = self._local.s = _ThreadState(self._prep, self._resid, self._qp_calls)
         return s
 
     # ------------------------------------------------------------------ the two phases
@@ -145,12 +149,13 @@ class RTISolver:
         io.set(1, args["p"])
         io.set(2, lam_g)
         io.call()
-        qp = ts.qp
+        lbx, ubx = np.asarray(args["lbx"], float), np.asarray(args["ubx"], float)
+        ts.qp = qp = ts.qps[bool(np.isfinite(lbx).any() or np.isfinite(ubx).any())]
         qp.set_named("h", io.out[0])
         qp.set_named("g", io.out[1])
         qp.set_named("a", io.out[2])
-        qp.set_named("lbx", np.asarray(args["lbx"], float) - w)
-        qp.set_named("ubx", np.asarray(args["ubx"], float) - w)
+        qp.set_named("lbx", lbx - w)
+        qp.set_named("ubx", ubx - w)
         wall = _time.perf_counter() - t0
         ts.prepared = {"w": w, "p": np.array(args["p"], float), "lam_g": lam_g,
                           "lbg": args["lbg"], "ubg": args["ubg"], "ref": ref_samples}
@@ -255,8 +260,10 @@ class _BufferedCall:
 class _ThreadState:
     """One thread's buffered calls of the three functions and its prepared point."""
 
-    def __init__(self, prep: ca.Function, resid: ca.Function, qp: ca.Function) -> None:
-        self.prep, self.resid, self.qp = _BufferedCall(prep), _BufferedCall(resid), _BufferedCall(qp)
+    def __init__(self, prep: ca.Function, resid: ca.Function, qps: dict) -> None:
+        self.prep, self.resid = _BufferedCall(prep), _BufferedCall(resid)
+        self.qps = {bounded: _BufferedCall(qp) for bounded, qp in qps.items()}
+        self.qp = self.qps[False]
         self.prepared: dict | None = None
 
 
