@@ -24,9 +24,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from graspsim import heap
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.transcription import (
+    CollocationProblem,
     CollocationSolution,
     TranscriptionOptions,
     problem,
@@ -56,11 +58,21 @@ def solve_open_loop(
     *,
     options: TranscriptionOptions = TranscriptionOptions(terminal="fixed"),
     input_limit: float | None = None,
+    keep_problem: bool = True,
 ) -> CollocationSolution:
-    """The collocation solution of Eq. 12 over [0, t_f] with x(0) = x(t_f) = 0 (uncached)."""
+    """The collocation solution of Eq. 12 over [0, t_f] with x(0) = x(t_f) = 0 (uncached).
+
+    ``keep_problem``: keep the built NLP in the structure cache (:func:`transcription.problem`)
+    for the next solve of the same structure. False builds it for this solve only: over the
+    paper's 2000 intervals the built problem holds about 140 MiB, and a controller that caches
+    its solution never solves the same problem again.
+    """
     t_final = scenario.reference_spec.t_final
     K = samples_per_interval(t_final, options.control_interval)  # t_f / h whole
-    pr = problem(scenario.tissue, scenario.weights, K, options)
+    if keep_problem:
+        pr = problem(scenario.tissue, scenario.weights, K, options)
+    else:
+        pr = CollocationProblem(scenario.tissue, scenario.weights, K, options)
     ref = pr.reference_samples(scenario.reference, 0.0)
     return pr.solve((0.0, 0.0), ref, x_final=(0.0, 0.0), input_limit=input_limit)
 
@@ -123,11 +135,14 @@ class OptimalOpenLoop(Controller):
             except (OSError, ValueError, KeyError):  # unreadable: a miss, solved and written again
                 entry = None
         if entry is None:
-            sol = solve_open_loop(scenario, options=self.transcription, input_limit=self.input_limit)
+            sol = solve_open_loop(scenario, options=self.transcription, input_limit=self.input_limit,
+                                  keep_problem=False)  # the solution is cached: the NLP is not needed again
             entry = {
                 "u": sol.u, "t_mesh": sol.t_mesh, "x_mesh": sol.x_mesh,
                 "objective": np.array(sol.objective), "stats": sol.stats,
             }
+            del sol
+            heap.release()  # the freed NLP's pages back to the OS (not only to the C heap)
             if path:
                 os.makedirs(self.cache_dir, exist_ok=True)
                 tmp = f"{path}.{os.getpid()}.tmp.npz"  # written whole, then renamed into place
@@ -162,6 +177,20 @@ class OptimalOpenLoop(Controller):
 def clear_cache() -> None:
     """Forget every in-memory open-loop solution."""
     _CACHE.clear()
+
+
+def cached_solutions() -> dict[str, dict]:
+    """The in-memory open-loop solutions by key, to hand to another process (:func:`add_solutions`)."""
+    return dict(_CACHE)
+
+
+def add_solutions(entries: dict[str, dict]) -> None:
+    """Add solutions made elsewhere (:func:`cached_solutions` of another process) to this process's cache.
+
+    A sweep solves each open-loop problem once and gives it to every worker, so no worker builds
+    the NLP (see :func:`graspsim.experiments.sweep.execute`).
+    """
+    _CACHE.update(entries)
 
 
 # ---------------------------------------------------------------------- Pontryagin checks

@@ -390,7 +390,10 @@ class LocalExecutor:
     def describe(self) -> dict[str, Any]:
         return {"executor": "local", "workers": self.workers}
 
-    def imap_unordered(self, fn: Callable[[Task], list[dict]], tasks: Sequence[Task]) -> Iterator[list[dict]]:
+    def imap_unordered(self, fn: Callable[[Task], list[dict]], tasks: Sequence[Task],
+                       init: tuple[Callable, tuple] | None = None) -> Iterator[list[dict]]:
+        """``fn`` of each task, in order of completion; ``init = (f, args)`` runs ``f(*args)`` once in
+        each worker process before its first task (in this process, the caller has its state already)."""
         if self.workers == 1 or len(tasks) <= 1:
             for t in tasks:
                 yield fn(t)
@@ -399,7 +402,10 @@ class LocalExecutor:
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
         ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx)
+        initializer, initargs = init if init is not None else (None, ())
+        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
+                                   initializer=initializer, initargs=initargs)
+        finished_all = False
         try:
             # Keep a bounded number of tasks in flight: memory stays flat however large the sweep.
             pending = iter(tasks)
@@ -415,8 +421,11 @@ class LocalExecutor:
                         running.add(pool.submit(fn, t))
                         break
                     yield f.result()
+            finished_all = True
         finally:
-            pool.shutdown(wait=False, cancel_futures=True)
+            # Done: wait for the idle workers to exit, so that their memory is given back before
+            # the caller goes on (reproduce re-runs traces in this process). Interrupted: do not wait.
+            pool.shutdown(wait=finished_all, cancel_futures=not finished_all)
 
     def close(self) -> None:
         pass
@@ -441,11 +450,16 @@ class DaskExecutor:
     def describe(self) -> dict[str, Any]:
         return {"executor": "dask", "scheduler": self.address, "workers": len(self.client.scheduler_info()["workers"])}
 
-    def imap_unordered(self, fn, tasks: Sequence[Task]) -> Iterator[list[dict]]:
+    def imap_unordered(self, fn, tasks: Sequence[Task], init: tuple[Callable, tuple] | None = None
+                       ) -> Iterator[list[dict]]:
+        """``fn`` of each task, in order of completion; ``init = (f, args)`` runs ``f(*args)`` on each
+        worker connected now (a worker that joins later does without: ``init`` only saves work)."""
         from distributed import as_completed
 
         if not tasks:
             return
+        if init is not None:
+            self.client.run(init[0], *init[1])
         futures = self.client.map(fn, list(tasks), pure=False)
         try:
             for fut in as_completed(futures, loop=self.client.loop):
@@ -467,6 +481,28 @@ def make_executor(*, workers: int | None = None, scheduler: str | None = None):
 
 
 # -- running a plan --------------------------------------------------------------------
+
+
+def open_loop_solutions(tasks: Sequence[Task]) -> tuple[Callable, tuple] | None:
+    """Solve here, once, each open-loop problem (OLOPT, Eq. 12-18) that ``tasks`` need; the
+    ``(initializer, args)`` that gives the solutions to every worker, or None if none is needed.
+
+    The open-loop plan depends on the tissue, the reference and the transcription, never on the
+    noise or the seed, so every run of a sweep shares it. Left to the workers, each would build
+    the same NLP at the same time (about 140 MiB per process while it is built, and seconds of
+    CPU). A problem whose solver fails here is left to the workers, which record the failure.
+    """
+    from graspsim.controllers import olopt
+
+    wanted = {(t.controller, t.scenario) for t in tasks if t.controller.name == "olopt"}
+    if not wanted:
+        return None
+    for spec, scenario in wanted:
+        try:
+            spec.make().reset(scenario)
+        except SolverError:
+            pass
+    return olopt.add_solutions, (olopt.cached_solutions(),)
 
 
 @dataclass(frozen=True)
@@ -500,6 +536,7 @@ def execute(
     n_before = len(done & {k for p in plans for k in p.keys()})
     tasks = [t for p in plans for t in p.tasks(done)]
     n_todo = sum(len(t.seeds) for t in tasks)
+    init = open_loop_solutions(tasks)
     bar = None
     if progress and n_todo:
         from tqdm import tqdm
@@ -507,7 +544,7 @@ def execute(
         bar = tqdm(total=n_total, initial=n_before, desc=description, unit="run", file=sys.stderr,
                    mininterval=0.5, dynamic_ncols=True)
     try:
-        for records in executor.imap_unordered(run_task, tasks):
+        for records in executor.imap_unordered(run_task, tasks, init=init):
             store.add(records)
             if bar is not None:
                 bar.update(len(records))
