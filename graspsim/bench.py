@@ -298,19 +298,68 @@ def do_mpc_comparison(scenario: Scenario, *, n_problems: int = 100) -> dict[str,
     }}
 
 
-def _peak_rss_of_tree(proc) -> float:
+MEMORY_SAMPLE_S = 0.2
+"""Seconds between two readings of a command's memory (each costs ~3 ms of kernel time per 400 MiB)."""
+
+
+def _process_memory(pid: int) -> tuple[float, float]:
+    """(RSS, PSS) of one process in [MiB], from ``/proc/PID/smaps_rollup``.
+
+    RSS counts every resident page the process maps, PSS divides each shared page by the
+    number of processes mapping it. Without ``smaps_rollup`` (not Linux >= 4.14) PSS is
+    reported equal to RSS (the upper figure).
+    """
     import psutil
 
     try:
-        p = psutil.Process(proc.pid)
-        procs = [p, *p.children(recursive=True)]
-        return sum(q.memory_info().rss for q in procs if q.is_running()) / 2**20
-    except (psutil.NoSuchProcess, psutil.AccessDenied):
-        return 0.0
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            kb = {}
+            for line in f:
+                key, _, rest = line.partition(":")
+                if key in ("Rss", "Pss"):
+                    kb[key] = int(rest.split()[0])
+        return kb["Rss"] / 1024, kb["Pss"] / 1024
+    except (OSError, KeyError, ValueError):
+        rss = psutil.Process(pid).memory_info().rss / 2**20
+        return rss, rss
 
 
-def command_cost(argv: list[str]) -> tuple[float, float, int]:
-    """Wall time [s] and peak resident memory of the whole process tree [MiB] of ``graspsim argv``.
+def tree_memory(pid: int) -> dict[str, Any]:
+    """Resident memory of process ``pid`` and all its descendants now.
+
+    ``rss_mib`` sums the processes' RSS: a page shared by several processes (the libraries
+    that every worker maps: numpy, LLVM, CasADi) is counted once per process, so this is an
+    upper figure (the one the bench has always reported). ``pss_mib`` sums PSS, which counts
+    each shared page once in all (split among the processes mapping it): the memory the tree
+    actually holds. ``processes`` gives each process's share (command line shortened).
+    """
+    import psutil
+
+    try:
+        root = psutil.Process(pid)
+        procs = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return {"rss_mib": 0.0, "pss_mib": 0.0, "processes": []}
+    rows = []
+    for q in procs:
+        try:
+            rss, pss = _process_memory(q.pid)
+            cmd = " ".join(q.cmdline())
+        except (psutil.NoSuchProcess, psutil.AccessDenied):  # exited between listing and reading
+            continue
+        role = "command" if q.pid == pid else ("worker" if "multiprocessing" in cmd and "spawn_main" in cmd
+                                                else "other")
+        rows.append({"role": role, "rss_mib": round(rss, 1), "pss_mib": round(pss, 1), "cmd": cmd[-80:]})
+    return {"rss_mib": sum(r["rss_mib"] for r in rows), "pss_mib": sum(r["pss_mib"] for r in rows),
+            "processes": rows}
+
+
+def measure_command(argv: list[str]) -> dict[str, Any]:
+    """Wall time [s], exit code and peak resident memory of the whole process tree of ``graspsim argv``.
+
+    The tree is read every :data:`MEMORY_SAMPLE_S`: ``peak_rss_mib`` is the largest sum of RSS,
+    ``peak_pss_mib`` the largest sum of PSS (see :func:`tree_memory`), ``at_peak`` the processes
+    at the RSS peak.
 
     Raises:
         BenchFailed: the command exited non-zero (its last line of stderr is in the message).
@@ -318,17 +367,29 @@ def command_cost(argv: list[str]) -> tuple[float, float, int]:
     t0 = time.perf_counter()
     with tempfile.TemporaryFile(mode="w+") as err:  # a file, not a pipe: a chatty child never blocks
         proc = subprocess.Popen([sys.executable, "-m", "graspsim", *argv], stdout=subprocess.DEVNULL, stderr=err)
-        peak = 0.0
+        peak = {"rss_mib": 0.0, "pss_mib": 0.0, "processes": []}
+        peak_pss = 0.0
         while proc.poll() is None:
-            peak = max(peak, _peak_rss_of_tree(proc))
-            time.sleep(0.2)
+            now = tree_memory(proc.pid)
+            if now["rss_mib"] > peak["rss_mib"]:
+                peak = now
+            peak_pss = max(peak_pss, now["pss_mib"])
+            time.sleep(MEMORY_SAMPLE_S)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             err.seek(0)
             lines = [ln for ln in err.read().splitlines() if ln.strip()]
             raise BenchFailed(f"`graspsim {argv[0]}`",
                               f"exit code {proc.returncode}" + (f": {lines[-1].strip()}" if lines else ""))
-    return wall, peak, proc.returncode
+    return {"wall_s": wall, "exit": proc.returncode, "peak_rss_mib": peak["rss_mib"],
+            "peak_pss_mib": peak_pss, "at_peak": peak["processes"]}
+
+
+def command_cost(argv: list[str]) -> tuple[float, float, int]:
+    """Wall time [s], peak resident memory of the whole process tree [MiB] (sum of RSS) and exit code
+    of ``graspsim argv`` (:func:`measure_command`; raises :class:`BenchFailed` if it fails)."""
+    m = measure_command(argv)
+    return m["wall_s"], m["peak_rss_mib"], m["exit"]
 
 
 def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]:
@@ -350,7 +411,8 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100))
     out.update(do_mpc_comparison(scenario, n_problems=5 if quick else 100))
     if skip_commands:
-        out.update({"reproduce_wall_s": None, "reproduce_peak_mib": None, "map_wall_s": None, "map_peak_mib": None})
+        out.update({"reproduce_wall_s": None, "reproduce_peak_mib": None, "reproduce_peak_pss_mib": None,
+                    "map_wall_s": None, "map_peak_mib": None, "map_peak_pss_mib": None})
     else:
         with tempfile.TemporaryDirectory() as tmp:
             if quick:
@@ -361,10 +423,13 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
                 rep = ["reproduce", "--out", str(Path(tmp) / "rep")]
                 mp = ["map", "--input-noise", "0:10:11", "--output-noise", "0:10:11", "--seeds", "10",
                       "--out", str(Path(tmp) / "map")]
-            w, m, rc = command_cost(rep)
-            out.update({"reproduce_wall_s": w, "reproduce_peak_mib": m, "reproduce_exit": rc})
-            w, m, rc = command_cost(mp)
-            out.update({"map_wall_s": w, "map_peak_mib": m, "map_exit": rc})
+            for name, argv in (("reproduce", rep), ("map", mp)):
+                m = measure_command(argv)
+                # *_peak_mib: the sum of RSS, as always (shared pages once per process: the upper
+                # figure); *_peak_pss_mib: each shared page counted once (see tree_memory)
+                out.update({f"{name}_wall_s": m["wall_s"], f"{name}_peak_mib": m["peak_rss_mib"],
+                            f"{name}_peak_pss_mib": m["peak_pss_mib"], f"{name}_exit": m["exit"],
+                            f"{name}_memory_at_peak": m["at_peak"]})
     out["machine"] = machine()
     out["versions"] = versions()  # the same record as every sweep's results.json
     return out
