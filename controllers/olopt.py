@@ -141,14 +141,14 @@ class OptimalOpenLoop(Controller):
                 "u": sol.u, "t_mesh": sol.t_mesh, "x_mesh": sol.x_mesh,
                 "objective": np.array(sol.objective), "stats": sol.stats,
             }
-            del sol
-            heap.release()  # the freed NLP's pages back to the OS (not only to the C heap)
             if path:
                 os.makedirs(self.cache_dir, exist_ok=True)
                 tmp = f"{path}.{os.getpid()}.tmp.npz"  # written whole, then renamed into place
                 np.savez(tmp, **{k: v for k, v in entry.items() if k != "stats"},
                          stats_json=json.dumps(sol.stats))
                 os.replace(tmp, path)
+            del sol
+            heap.release()  # the freed NLP's pages back to the OS (not only to the C heap)
         _CACHE[key] = entry
         self.solution = entry
         self._stats = dict(entry["stats"], objective=float(entry["objective"]), cached=cached, key=key)
