@@ -106,7 +106,7 @@ class EKFSettings:
 
     def resolve(self, scenario) -> tuple[float, float]:
         """(sigma_w [N], sigma_p [m]) for ``scenario``."""
-        tis = scenario.tissue
+        tis = scenario.belief  # noise scales of the model (its peak force is the actuator's)
         sw = self.input_std if self.input_std is not None else scenario.noise.input_pct / 100 * tis.peak_force
         sp = self.position_std if self.position_std is not None else scenario.noise.output_pct / 100 * tis.max_position
         return max(sw, self.min_input_std), max(sp, self.min_position_std)
@@ -121,7 +121,7 @@ def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
 def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     """The filter's parameter array for ``scenario`` (layout in the module docstring)."""
     sw, sp = settings.resolve(scenario)
-    m, d, a, b, peak = scenario.tissue.as_array()
+    m, d, a, b, peak = scenario.belief.as_array()  # the model, never the plant (presets)
     return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak])
 
 

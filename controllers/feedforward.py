@@ -29,7 +29,7 @@ class Feedforward(Controller):
         n, dt = scenario.n_samples, scenario.conventions.sample_period
         t = (np.arange(n) + (0.5 if self.midpoint else 0.0)) * dt
         p, v, a = scenario.reference.evaluate(t)
-        m, d, alpha, beta, _ = scenario.tissue.as_array()
+        m, d, alpha, beta, _ = scenario.belief.as_array()  # the model along the task's x_r
         self._table = inverse_dynamics(p, v, a, m, d, alpha, beta)[:, None]
 
     def act(self, k, t, y) -> float:

@@ -80,7 +80,7 @@ class FLDB(Controller):
         self.check(scenario)
         n = scenario.n_samples
         self._table = np.ascontiguousarray(scenario.reference_samples().x1r[:n, None])
-        m, d, alpha, beta, _ = scenario.tissue.as_array()
+        m, d, alpha, beta, _ = scenario.belief.as_array()  # the model, never the plant (presets)
         self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
         self._state = np.zeros(1)
 

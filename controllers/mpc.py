@@ -216,12 +216,12 @@ class MPC(Controller):
         self._per = samples_per_interval(self.transcription.control_interval, dt)
         self._n_applied = self._samples_per_replan(dt)  # samples per re-plan
         self._n = scenario.n_samples
-        self._reference = scenario.reference
+        self._reference = scenario.belief_reference  # the task's x_r, the model's u_r
         self._dt = dt
         # one solver per structure, reused by every solve (cold one for the first solve)
-        self._problem = problem(scenario.tissue, scenario.weights, self.n_intervals, self.transcription)
+        self._problem = problem(scenario.belief, scenario.task_weights, self.n_intervals, self.transcription)
         self._problem_cold = (
-            problem(scenario.tissue, scenario.weights, self.n_intervals, self._cold)
+            problem(scenario.belief, scenario.task_weights, self.n_intervals, self._cold)
             if self.transcription.warm_start else self._problem
         )
         self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback)

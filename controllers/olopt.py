@@ -42,11 +42,11 @@ _CACHE: dict[str, dict] = {}
 
 
 def _key(scenario, options: TranscriptionOptions, input_limit) -> str:
-    spec = {
-        "tissue": asdict(scenario.tissue),
-        "weights": asdict(scenario.weights),
-        "rho": scenario.weights.rho(scenario.tissue),
+    spec = {  # what the plan depends on: the belief and the task, never the truth itself
+        "tissue": asdict(scenario.belief),
+        "weights": asdict(scenario.task_weights),
         "reference": asdict(scenario.reference_spec),
+        "hold_position": scenario.reference.hold_position,
         "transcription": asdict(options),
         "input_limit": input_limit,
     }
@@ -69,11 +69,11 @@ def solve_open_loop(
     """
     t_final = scenario.reference_spec.t_final
     K = samples_per_interval(t_final, options.control_interval)  # t_f / h whole
-    if keep_problem:
-        pr = problem(scenario.tissue, scenario.weights, K, options)
+    if keep_problem:  # the model, the task's weights
+        pr = problem(scenario.belief, scenario.task_weights, K, options)
     else:
-        pr = CollocationProblem(scenario.tissue, scenario.weights, K, options)
-    ref = pr.reference_samples(scenario.reference, 0.0)
+        pr = CollocationProblem(scenario.belief, scenario.task_weights, K, options)
+    ref = pr.reference_samples(scenario.belief_reference, 0.0)  # the task's x_r, the model's u_r
     return pr.solve((0.0, 0.0), ref, x_final=(0.0, 0.0), input_limit=input_limit)
 
 
@@ -204,8 +204,8 @@ def pontryagin_residual(sol: CollocationSolution, scenario) -> dict[str, float]:
     ``pointwise`` = max_kj |u_k - (u_r - lambda2 / (2 rho m))(t_kj)|, and
     ``scale`` = max |u - u_r|.
     """
-    m = scenario.tissue.mass
-    rho = scenario.weights.rho(scenario.tissue)
+    m = scenario.belief.mass
+    rho = scenario.task_weights.rho(scenario.belief)
     B = sol.weights
     u_star = sol.u_ref_colloc - sol.costate[:, :, 1] / (2.0 * rho * m)  # Eq. 23 solved for u
     mean = (u_star * B[None, :]).sum(axis=1)
@@ -250,10 +250,10 @@ def solve_pontryagin_bvp(
     """
     from scipy.integrate import solve_bvp
 
-    tis, w = scenario.tissue, scenario.weights
+    tis, w = scenario.belief, scenario.task_weights  # the problem the controller solves
     m, dmp, a, b, _ = tis.as_array()
     q1, q2, rho = w.position, w.velocity, w.rho(tis)
-    ref = scenario.reference
+    ref = scenario.belief_reference
     sx, sv = tis.max_position, tis.max_velocity
     tf = scenario.reference_spec.t_final
 

@@ -170,7 +170,7 @@ class PID(Controller):
                 0.0 if opt.derivative == "velocity" else 1.0,
                 fa,
                 1.0 if opt.anti_windup else 0.0,
-                scenario.tissue.peak_force,
+                scenario.actuator_limit,
                 1.0 / dt,
             ],
             dtype=float,

@@ -16,6 +16,29 @@ every result. The ``paper`` preset picks the values its numbers imply:
   input-noise cost, 3.77e-4, is its noise-free cost plus rho (2.5 N)^2 x 20 s;
 * ``measurement = "position_velocity"``: feedback controllers receive position
   and velocity, each with output noise.
+
+Truth and belief (issue 9, Sec. 3). A :class:`Scenario` holds the plant's tissue,
+``tissue`` (the truth), and the controllers' model of it, ``model`` (the belief;
+None: equal to the truth, the paper's case). The rule:
+
+* **The task belongs to the truth.** The reference x_r (the hold at half the peak
+  force is a position on the true tissue), u_r in the evaluated cost J (Eq. 4-5),
+  Eq. 25's weight rho, the actuator limit (peak force) and the noise scales are
+  the plant's: :attr:`Scenario.reference`, :meth:`Scenario.reference_samples`,
+  :attr:`Scenario.task_weights`, :attr:`Scenario.actuator_limit`.
+* **Controllers receive the task and their belief, never the truth.** They read
+  the reference trajectory (x1r, x2r and its acceleration), the task's weights
+  (rho resolved on the truth, :attr:`Scenario.task_weights`) and the actuator
+  limit, and take their dynamics (m, d, alpha, beta) and their own u_r (Eq. 5 on
+  the believed alpha, beta at the true x_r: :attr:`Scenario.belief_reference`)
+  from :attr:`Scenario.belief`. FLDB, OLOPT, MPC, the feedforward and the EKF
+  model the plant that way (the EKF also scales its assumed noise by the believed
+  maximum position); PID models nothing. ``tests/test_mismatch.py`` fails if any
+  controller's law or plan depends on the truth's parameters.
+* The plant (``graspsim/plants``), the noise and the cost read ``tissue``.
+
+The belief's peak force is the actuator's, the truth's (the limit is part of the
+task): a model given with another peak force takes the truth's.
 """
 
 from __future__ import annotations
@@ -89,13 +112,46 @@ class Scenario:
     conventions: Conventions = field(default_factory=Conventions)
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     seed: int = 0
+    model: TissueParams | None = None
+    """The controllers' model of the tissue (their belief); None: the plant's ``tissue``."""
 
     def __post_init__(self) -> None:
         validate_seed(self.seed)
+        if self.model is not None:
+            if not isinstance(self.model, TissueParams):
+                raise ConfigError("model", self.model, "allowed: a TissueParams (the exponential model) or None")
+            if self.model.peak_force != self.tissue.peak_force:  # the actuator limit is the task's
+                object.__setattr__(self, "model", replace(self.model, peak_force=self.tissue.peak_force))
+
+    @property
+    def belief(self) -> TissueParams:
+        """The tissue the controllers model: ``model``, or the truth when none is given."""
+        return self.tissue if self.model is None else self.model
+
+    @property
+    def mismatched(self) -> bool:
+        """Whether the controllers' model differs from the plant's tissue."""
+        return self.belief != self.tissue
+
+    @property
+    def task_weights(self) -> CostWeights:
+        """The weights of J with rho resolved on the truth (Eq. 25): what controllers optimise."""
+        return replace(self.weights, control=self.weights.rho(self.tissue))
+
+    @property
+    def actuator_limit(self) -> float:
+        """|u| <= this, in [N]: the plant's peak force (part of the task)."""
+        return self.tissue.peak_force
 
     @property
     def reference(self) -> Reference:
+        """The task's reference on the truth: x_r and, for the evaluated J, u_r of the plant's tissue."""
         return Reference(self.reference_spec, self.tissue)
+
+    @property
+    def belief_reference(self) -> Reference:
+        """The reference a controller plans on: the task's x_r, with u_r (Eq. 5) of its belief."""
+        return Reference(self.reference_spec, self.tissue, None if self.model is None else self.belief)
 
     @property
     def n_samples(self) -> int:
@@ -123,6 +179,7 @@ class Scenario:
         d = asdict(self)
         d["conventions"]["physics_step"] = self.conventions.step
         d["weights"]["control"] = self.weights.rho(self.tissue)
+        d["model"] = asdict(self.belief)  # the belief, resolved: equal to "tissue" without a model
         return d
 
 

@@ -93,6 +93,9 @@ class Reference:
 
     spec: ReferenceSpec
     tissue: TissueParams
+    """The tissue the task is set on (the plant's truth): it fixes the hold position."""
+    model: TissueParams | None = None
+    """The tissue whose Eq. 5 gives u_r (a controller's belief); None: ``tissue``'s."""
 
     @property
     def hold_position(self) -> float:
@@ -139,8 +142,10 @@ class Reference:
         return self.evaluate(t)[1]
 
     def steady_input(self, t) -> np.ndarray:
-        """u_r(t) = alpha (exp(beta x1r(t)) - 1) in [N], Eq. 5."""
-        return steady_input(self.position(t), self.tissue.alpha, self.tissue.beta)
+        """u_r(t) = alpha (exp(beta x1r(t)) - 1) in [N], Eq. 5, with the alpha and beta of ``model``
+        (else of ``tissue``): the force that holds x1r(t) on the tissue one believes in."""
+        t_u = self.model if self.model is not None else self.tissue
+        return steady_input(self.position(t), t_u.alpha, t_u.beta)
 
 
 class ReferenceSamples(NamedTuple):

@@ -64,10 +64,17 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     """--preset, --config, tissue and reference overrides, conventions."""
     g = p.add_argument_group("scenario (defaults: the paper's)")
     g.add_argument("--preset", default="paper", help=f"conventions preset: {', '.join(PRESETS)} (default paper)")
-    g.add_argument("--config", type=Path, help="TOML file with [tissue], [reference], [conventions], [weights] tables")
+    g.add_argument("--config", type=Path, help="TOML file with [tissue], [model.tissue], [reference], [conventions], "
+                   "[weights] tables")
     for f in fields(TissueParams):
         g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"tissue:{f.name}", type=number,
                        help=f"tissue {f.name} (default {f.default})")
+    m = p.add_argument_group("the controllers' model of the tissue (default: the plant's, i.e. no mismatch)")
+    m.add_argument("--model-tissue", dest="model_tissue", metavar="NAME",
+                   help="the model's tissue law: " + " | ".join(MODEL_TISSUES) + " (default exponential)")
+    for name in MODEL_FIELDS:
+        m.add_argument(f"--model-{name.replace('_', '-')}", dest=f"model:{name}", type=number,
+                       help=f"the controllers' {name} (default: the plant's)")
     for f in fields(ReferenceSpec):
         kind = str if isinstance(f.default, str) else number
         g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"reference:{f.name}", type=kind,
@@ -85,21 +92,81 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=natural, default=0, help="seed of the noise streams (default 0)")
 
 
+MODEL_FIELDS = ("mass", "damping", "alpha", "beta")
+"""Parameters of the controllers' (exponential) model; its peak force is the actuator's, the plant's."""
+MODEL_TISSUES = ("exponential",)
+"""Tissue laws the controllers can model today (the n-state models are not wired into the laws yet)."""
+MODEL_TABLE = "model"
+"""The ``--config`` table of the controllers' model: ``[model.tissue]``."""
+
+
+def check_model_tissue(name: str, field: str = "--model-tissue") -> str:
+    """Refuse a model tissue law the controllers cannot use (only the exponential, today)."""
+    if name in MODEL_TISSUES:
+        return name
+    from graspsim import tissues
+
+    if name in tissues.names():
+        raise ConfigError(field, name, "allowed: exponential (the controllers cannot model "
+                          f"{name} tissue yet: the n-state models are not wired into the laws)")
+    raise ConfigError(field, name, "allowed: " + ", ".join(MODEL_TISSUES))
+
+
+def _model_table(data: dict) -> dict:
+    """The ``[model.tissue]`` table of a ``--config`` file, checked: {parameter: value}."""
+    table = data.get(MODEL_TABLE, {})
+    if not isinstance(table, dict) or set(table) - {"tissue"}:
+        raise ConfigError(f"--config [{MODEL_TABLE}]", sorted(table) if isinstance(table, dict) else table,
+                          "allowed: one table [model.tissue]")
+    tis = table.get("tissue", {})
+    if not isinstance(tis, dict):
+        raise ConfigError("--config [model.tissue]", tis, "allowed: a table of the model's parameters")
+    allowed = ("name", *MODEL_FIELDS)
+    out = {}
+    for key, value in tis.items():
+        if key not in allowed:
+            raise ConfigError("--config [model.tissue]", key, "allowed keys: " + ", ".join(allowed))
+        if key == "name":
+            check_model_tissue(value, "--config [model.tissue] name")
+        else:
+            out[key] = value
+    return out
+
+
+def model_from(truth: TissueParams, model_kw: dict) -> TissueParams | None:
+    """The controllers' model: the truth with ``model_kw`` changed, or None if nothing is changed."""
+    if not model_kw:
+        return None
+    for key, value in model_kw.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ConfigError(f"model.{key}", value, "allowed: a finite number > 0")
+    return replace(truth, **{k: float(v) for k, v in model_kw.items()})
+
+
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
-    """The Scenario the options describe: preset, then TOML config, then flags."""
+    """The Scenario the options describe: preset, then TOML config, then flags.
+
+    The plant's tissue (the truth) comes from ``[tissue]`` and ``--alpha``...; the controllers'
+    model (the belief) from ``[model.tissue]`` and ``--model-alpha``..., each unset parameter
+    equal to the truth's (no model option: no mismatch).
+    """
     conv = preset(args.preset)
     tissue_kw: dict = {}
+    model_kw: dict = {}
     ref_kw: dict = {}
     conv_kw: dict = {}
     weight_kw: dict = {}
+    if getattr(args, "model_tissue", None) is not None:
+        check_model_tissue(args.model_tissue)
     if getattr(args, "config", None) is not None:
         data = load_config(args.config)
         known = {"tissue": TissueParams, "reference": ReferenceSpec, "conventions": type(conv), "weights": CostWeights}
+        model_kw.update(_model_table(data))
         for table, value in data.items():
-            if table == CONTROLLER_TABLE:
-                continue  # read by controller_tables()
+            if table in (CONTROLLER_TABLE, MODEL_TABLE):
+                continue  # read by controller_tables() and _model_table()
             if table not in known or not isinstance(value, dict):
-                raise ConfigError("--config", table, "allowed tables: " + ", ".join([*known, CONTROLLER_TABLE]))
+                raise ConfigError("--config", table, "allowed tables: " + ", ".join([*known, "model.tissue", CONTROLLER_TABLE]))
             names = {f.name for f in fields(known[table])}
             for key in value:
                 if key not in names:
@@ -112,12 +179,14 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         if value is None:
             continue
         group, _, name = key.partition(":")
-        target = {"tissue": tissue_kw, "reference": ref_kw, "conventions": conv_kw}.get(group)
+        target = {"tissue": tissue_kw, "model": model_kw, "reference": ref_kw, "conventions": conv_kw}.get(group)
         if name and target is not None:
             target[name] = value
     noise = NoiseSpec(getattr(args, "input_noise", 0.0), getattr(args, "output_noise", 0.0))
+    truth = TissueParams(**tissue_kw)
     scenario = Scenario(
-        tissue=TissueParams(**tissue_kw),
+        tissue=truth,
+        model=model_from(truth, model_kw),
         weights=CostWeights(**weight_kw),
         reference_spec=ReferenceSpec(**ref_kw),
         conventions=replace(conv, **conv_kw),

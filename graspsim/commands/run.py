@@ -63,6 +63,8 @@ def summary(rollout, scenario, spec) -> dict:
         "output_noise": scenario.noise.output_pct,
         "seed": scenario.seed,
         "conventions": scenario.as_dict()["conventions"],
+        "tissue": scenario.as_dict()["tissue"],  # the plant's (truth)
+        "model": scenario.as_dict()["model"],  # the controllers' (belief)
         "cost_convention": rollout.cost_convention,
         "J": rollout.cost.total,
         "cost": rollout.cost.as_dict(),

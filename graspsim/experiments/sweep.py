@@ -210,6 +210,7 @@ class SweepPlan:
         """Everything that defines the sweep, JSON-like (for the folder check and results.json)."""
         base = Scenario(
             tissue=self.scenario.tissue,
+            model=self.scenario.model,
             weights=self.scenario.weights,
             reference_spec=self.scenario.reference_spec,
             conventions=self.scenario.conventions,
