@@ -68,28 +68,33 @@ def summarize(rows: Sequence[dict], controllers: Sequence[str], cells: Sequence[
     out = []
     for cell in cells:
         per = {c: by.get((c, cell[0], cell[1]), {}) for c in controllers}
-        seeds = sorted(set.intersection(*(set(v) for v in per.values()))) if per else []
-        costs = {c: [per[c][s] for s in seeds] for c in controllers}
-        intervals = {c: stats.mean_interval(costs[c]) for c in controllers}
-        means = {c: intervals[c].mean for c in controllers}
-        order = stats.ranking(means)
-        entry: dict[str, Any] = {
-            "input_noise": cell[0],
-            "output_noise": cell[1],
-            "n_seeds": len(seeds),
-            "mean": means,
-            "interval": {c: intervals[c].as_dict() for c in controllers},
-            "win_probability": stats.win_fractions(costs) if seeds else {c: math.nan for c in controllers},
-            "ranking": order,
-            "winner": order[0],
-        }
-        if len(order) > 1:
-            t = stats.paired_test(costs[order[0]], costs[order[1]], names=(order[0], order[1]))
-            entry.update(runner_up=order[1], p_value=t.p_value, significant=t.significant, n_paired=t.n)
-        else:
-            entry.update(runner_up=None, p_value=math.nan, significant=False, n_paired=0)
-        out.append(entry)
+        out.append({"input_noise": cell[0], "output_noise": cell[1], **cell_statistics(per, controllers)})
     return out
+
+
+def cell_statistics(per: dict[str, dict[int, float]], controllers: Sequence[str]) -> dict[str, Any]:
+    """One cell of a map from ``per[controller][seed] = J``: on the seeds common to every
+    controller, each one's mean J and interval, the win probabilities, the ranking, and the
+    winner's paired test against the runner-up (shared by ``graspsim map`` and ``graspsim mismatch``)."""
+    seeds = sorted(set.intersection(*(set(per.get(c, {})) for c in controllers))) if controllers else []
+    costs = {c: [per[c][s] for s in seeds] for c in controllers}
+    intervals = {c: stats.mean_interval(costs[c]) for c in controllers}
+    means = {c: intervals[c].mean for c in controllers}
+    order = stats.ranking(means)
+    entry: dict[str, Any] = {
+        "n_seeds": len(seeds),
+        "mean": means,
+        "interval": {c: intervals[c].as_dict() for c in controllers},
+        "win_probability": stats.win_fractions(costs) if seeds else {c: math.nan for c in controllers},
+        "ranking": order,
+        "winner": order[0],
+    }
+    if len(order) > 1:
+        t = stats.paired_test(costs[order[0]], costs[order[1]], names=(order[0], order[1]))
+        entry.update(runner_up=order[1], p_value=t.p_value, significant=t.significant, n_paired=t.n)
+    else:
+        entry.update(runner_up=None, p_value=math.nan, significant=False, n_paired=0)
+    return entry
 
 
 def _mean_angle(cells: list[dict], name: str, in_max: float, out_max: float) -> float | None:
@@ -177,9 +182,12 @@ def paper_claims(cells: list[dict], controllers: Sequence[str]) -> dict[str, dic
     return claims
 
 
-def winner_grid(cells: list[dict], inputs: Sequence[float], outputs: Sequence[float], controllers: Sequence[str]):
-    """(winner index (n_out, n_in), significant (n_out, n_in) bool, log10 mean J per controller)."""
-    idx = {(c["input_noise"], c["output_noise"]): c for c in cells}
+def winner_grid(cells: list[dict], inputs: Sequence[float], outputs: Sequence[float], controllers: Sequence[str],
+                axes: tuple[str, str] = ("input_noise", "output_noise")):
+    """(winner index (n_out, n_in), significant (n_out, n_in) bool, log10 mean J per controller).
+
+    ``axes`` names the cells' keys along x (``inputs``) and y (``outputs``)."""
+    idx = {(c[axes[0]], c[axes[1]]): c for c in cells}
     win = np.zeros((len(outputs), len(inputs)), dtype=int)
     sig = np.zeros_like(win, dtype=bool)
     logj = {n: np.full((len(outputs), len(inputs)), np.nan) for n in controllers}

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -90,17 +91,24 @@ def figure_condition(traces: Mapping[str, Mapping[str, np.ndarray]], reference: 
 
 def figure_map(win: np.ndarray, significant: np.ndarray, logj: Mapping[str, np.ndarray],
                inputs: Sequence[float], outputs: Sequence[float], controllers: Sequence[str],
-               path: str | Path, *, title: str = "Fig. 6: best controller over the noise plane") -> None:
+               path: str | Path, *, title: str = "Fig. 6: best controller over the noise plane",
+               xlabel: str = "input noise [% of peak force]", ylabel: str = "output noise [% of max position]",
+               log_axes: bool = False) -> None:
     """Winner per cell (hatched: not significant) and heat maps of log10 mean J per controller.
 
     Args:
         win: (n_output, n_input) index into ``controllers``.
         significant: (n_output, n_input) bool.
         logj: controller -> (n_output, n_input) log10 mean J (NaN where a run diverged).
+        log_axes: the cells are log-spaced (``graspsim mismatch``'s scales): drawn evenly in log10,
+            ticks labelled with the values.
     """
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
+    labels_x, labels_y = list(inputs), list(outputs)
+    if log_axes:
+        inputs, outputs = [math.log10(v) for v in inputs], [math.log10(v) for v in outputs]
     n = len(controllers)
     fig, axes = plt.subplots(1, 1 + n, figsize=(4.2 * (1 + n), 4), constrained_layout=True)
     ext = _extent(inputs, outputs)
@@ -114,7 +122,7 @@ def figure_map(win: np.ndarray, significant: np.ndarray, logj: Mapping[str, np.n
             if not significant[j, i]:
                 ax.add_patch(plt.Rectangle((x - di / 2, o - do / 2), di, do, fill=False, hatch="///",
                                            ec="white", lw=0))
-    ax.set(xlabel="input noise [% of peak force]", ylabel="output noise [% of max position]", title="winner (mean J)")
+    ax.set(xlabel=xlabel, ylabel=ylabel, title="winner (mean J)")
     handles = [Patch(color=_color(c, i), label=LABELS.get(c, c)) for i, c in enumerate(controllers)]
     handles.append(Patch(facecolor="lightgray", hatch="///", ec="white", label="not significant"))
     ax.legend(handles=handles, fontsize=7, loc="upper left", framealpha=0.8)
@@ -123,7 +131,11 @@ def figure_map(win: np.ndarray, significant: np.ndarray, logj: Mapping[str, np.n
     for k, c in enumerate(controllers):
         a = axes[1 + k]
         im = a.imshow(logj[c], origin="lower", extent=ext, vmin=vmin, vmax=vmax, cmap="viridis", aspect="auto")
-        a.set(xlabel="input noise [%]", title=f"log10 J, {LABELS.get(c, c)}")
+        a.set(xlabel=xlabel.split(" [")[0] + (" [%]" if not log_axes else ""), title=f"log10 J, {LABELS.get(c, c)}")
+    if log_axes:
+        for a in axes:
+            a.set_xticks(inputs, [f"{v:.2g}" for v in labels_x], fontsize=7)
+            a.set_yticks(outputs, [f"{v:.2g}" for v in labels_y], fontsize=7)
     fig.colorbar(im, ax=axes[1:], shrink=0.8, label="log10 mean J (blank: diverged)")
     fig.suptitle(title)
     fig.savefig(path, dpi=110)

@@ -1,0 +1,127 @@
+"""``graspsim mismatch``: the best controller over the error of the controllers' tissue model.
+
+The axes are the true alpha and beta over the model's (log-spaced); the model is the
+``--model-*`` tissue (default: the plant's, the paper's liver). Per cell: mean J, win
+probabilities and the paired test, as ``graspsim map`` (:mod:`graspsim.experiments.mismatch`).
+"""
+
+from __future__ import annotations
+
+import json
+
+from graspsim.commands.common import add_scenario_options, atomic_dir, percent, write_json
+from graspsim.commands.map import add_sweep_options, check_backend, controllers_from_args, run_sweep, short_names
+
+
+def add_parser(sub):
+    p = sub.add_parser("mismatch", help="best controller over the model error of alpha and beta (robustness map)")
+    p.add_argument("--alpha-scale", default="0.33:3:9",
+                   help="true alpha over the model's: LO:HI:N log-spaced, a,b,c or one number (default 0.33:3:9)")
+    p.add_argument("--beta-scale", default="0.33:3:9",
+                   help="true beta over the model's: LO:HI:N log-spaced, a,b,c or one number (default 0.33:3:9)")
+    p.add_argument("--input-noise", dest="noise_in", type=percent, default=5.0,
+                   help="input noise std in %% of the peak force (default 5)")
+    p.add_argument("--output-noise", dest="noise_out", type=percent, default=5.0,
+                   help="output noise std in %% of the (true) max position (default 5)")
+    add_sweep_options(p, default_out="out/mismatch", default_seeds=10)
+    add_scenario_options(p)
+    return p
+
+
+def main(args) -> int:
+    from graspsim.commands.common import scenario_from_args
+    from graspsim.experiments import mismatch, stats
+    from graspsim.experiments.outputs import versions
+    from graspsim.experiments.store import CSV_FIELDS, write_csv
+
+    a_scales = mismatch.parse_scales(args.alpha_scale, "--alpha-scale")
+    b_scales = mismatch.parse_scales(args.beta_scale, "--beta-scale")
+    scenario = scenario_from_args(args)
+    specs = controllers_from_args(args, scenario=scenario)
+    noise = (args.noise_in, args.noise_out)
+    cell_plans = mismatch.plans(specs, scenario, a_scales, b_scales, noise, range(args.seeds),
+                                backend=check_backend(args.backend), seeds_per_task=args.seeds_per_task)
+    config = mismatch_config(scenario, cell_plans, a_scales, b_scales, noise)
+    report, tables = run_sweep(args, [p for _, p in cell_plans], config, "mismatch")
+    rows = [r for (cell, _), t in zip(cell_plans, tables) for r in mismatch.tag_rows(cell, t)]
+    names = [s.label for s in specs]
+    cells = mismatch.cells_of(a_scales, b_scales)
+    result = {"scales": {"alpha_scale": list(a_scales), "beta_scale": list(b_scales)},
+              "noise": {"input_noise": noise[0], "output_noise": noise[1]}}
+    for conv in ("measured", "true"):
+        summ = mismatch.summarize(rows, names, cells, convention=conv)
+        result[f"cells_{conv}"] = summ
+        result[f"robustness_{conv}"] = mismatch.robustness(summ, names)
+    result["not_ok"] = [{k: r[k] for k in ("controller", "alpha_scale", "beta_scale", "seed", "status", "message")}
+                        for r in rows if r["status"] != "ok"]
+    with atomic_dir(args.out) as tmp:
+        write_csv(tmp / "results.csv", rows, fields=mismatch.AXES + CSV_FIELDS)
+        write_json(tmp / "results.json", {
+            "command": "mismatch",
+            "config": config,
+            "conventions": scenario.as_dict()["conventions"],
+            "seeds": list(range(args.seeds)),
+            "versions": versions(),
+            "sweep": {"n_runs": report.n_runs, "resumed_from": report.n_done_before,
+                      "wall_time_s": report.wall_time_s, **report.executor},
+            "paired_test": stats.PAIRED_TEST,
+            "alpha": stats.ALPHA,
+            **result,
+        })
+        write_figures(tmp, result, names, a_scales, b_scales)
+    print_mismatch(result, names, a_scales, b_scales, args.out)
+    return 0
+
+
+def mismatch_config(scenario, cell_plans, a_scales, b_scales, noise) -> dict:
+    """What defines the map (its store refuses another): the model, the scales, and every cell's plan."""
+    first = cell_plans[0][1].config()
+    return {
+        "command": "mismatch",
+        "model": scenario.as_dict()["model"],
+        "alpha_scale": list(a_scales),
+        "beta_scale": list(b_scales),
+        "noise": list(noise),
+        "controllers": first["controllers"],
+        "seeds": first["seeds"],
+        "backend": first["backend"],
+        "version": first["version"],
+        "cells": [{"alpha_scale": c[0], "beta_scale": c[1], "scenario": p.config()["scenario"]} for c, p in cell_plans],
+    }
+
+
+def write_figures(folder, result, names, a_scales, b_scales) -> None:
+    from graspsim.experiments import mismatch, noisemap
+    from graspsim.viz import figures
+
+    n_in, n_out = result["noise"]["input_noise"], result["noise"]["output_noise"]
+    for conv in ("measured", "true"):
+        win, sig, logj = noisemap.winner_grid(result[f"cells_{conv}"], a_scales, b_scales, names, axes=mismatch.AXES)
+        figures.figure_map(
+            win, sig, logj, a_scales, b_scales, names, folder / f"mismatch_map_{conv}.png",
+            title=f"best controller over model error, {n_in:g} % input / {n_out:g} % output noise "
+                  f"(J on the {conv} {'output' if conv == 'measured' else 'state'})",
+            xlabel="alpha_true / alpha_model", ylabel="beta_true / beta_model", log_axes=True,
+        )
+
+
+def print_mismatch(result, names, a_scales, b_scales, out) -> None:
+    cells = {(c["alpha_scale"], c["beta_scale"]): c for c in result["cells_measured"]}
+    short = short_names(names)
+    if any(short[n] != n for n in names):
+        print("controllers: " + ", ".join(f"{short[n]}: {n}" for n in names))
+    print("winner by mean J (state term on the measured output); '*' = significant (paired test, alpha 0.05)")
+    print("b\\a    " + " ".join(f"{x:>7.3g}" for x in a_scales))
+    for b in reversed(b_scales):
+        row = [f"{short[cells[(a, b)]['winner']] + ('*' if cells[(a, b)]['significant'] else ' '):>7}" for a in a_scales]
+        print(f"{b:>6.3g} " + " ".join(row))
+    rob = result["robustness_measured"]
+    print(f"J over the known-model J (cell {rob['known_model_cell']}): median, worst (cell)")
+    for n in names:
+        r = rob["per_controller"][n]
+        print(f"  {n}: known {r['known_model_J']:.3g}, median x{r['median_ratio']:.3g}, worst x{r['max_ratio']:.3g} "
+              f"at {r['worst_cell']}" + (f", diverged in {len(r['cells_diverged'])} cells" if r["cells_diverged"] else ""))
+    print(f"cells won: {json.dumps(rob['cells_won'])}, significant: {json.dumps(rob['significant_cells_won'])}")
+    if result["not_ok"]:
+        print(f"{len(result['not_ok'])} runs did not finish (J = inf): see results.json 'not_ok'")
+    print(f"wrote {out}/results.csv, results.json, mismatch_map_*.png")
