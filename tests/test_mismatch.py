@@ -1,0 +1,280 @@
+"""Truth and belief, separately (issue 9, Sec. 3) and the robustness map ``graspsim mismatch`` (Sec. 4)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from graspsim.controllers import make
+from graspsim.controllers.estimators import ekf_params
+from graspsim.controllers.fldb import deadbeat_coefficients
+from graspsim.errors import ConfigError
+from graspsim.experiments import mismatch
+from graspsim.params import CostWeights, TissueParams
+from graspsim.presets import Conventions, Scenario
+from graspsim.tissue import steady_input
+
+LIVER = TissueParams()
+BELIEF = TissueParams(mass=2.5, damping=0.8, alpha=40.0, beta=12.0)
+
+
+def _same_task_truths():
+    """Two truths that set the same task (hold position, peak force) but differ in every parameter.
+
+    The hold is at half the peak force: ln(1 + P / (2 alpha)) / beta. Truth 2 doubles alpha and
+    picks beta to keep that position; rho is given explicitly so Eq. 25 does not differ either.
+    """
+    t1 = LIVER
+    x_h = math.log1p(0.5 * t1.peak_force / t1.alpha) / t1.beta
+    t2 = TissueParams(mass=3.0, damping=1.0, alpha=50.0, beta=math.log1p(0.5 * 50.0 / 50.0) / x_h)
+    return t1, t2
+
+
+def _scenario(truth, model, **kw):
+    rho = (LIVER.max_position / LIVER.peak_force) ** 2
+    return Scenario(tissue=truth, model=model, weights=CostWeights(control=rho),
+                    conventions=Conventions(sample_period=1e-3), **kw)
+
+
+# ------------------------------------------------------------------ the scenario's rule
+def test_belief_defaults_to_truth_and_takes_the_actuators_peak_force():
+    s = Scenario()
+    assert s.belief == s.tissue and not s.mismatched
+    m = Scenario(tissue=LIVER, model=replace(BELIEF, peak_force=80.0))
+    assert m.belief.peak_force == LIVER.peak_force  # the limit is the task's
+    assert m.belief.alpha == BELIEF.alpha and m.mismatched
+    assert m.actuator_limit == LIVER.peak_force
+    # the task's rho is Eq. 25 on the truth, not on the model
+    assert Scenario(tissue=LIVER, model=BELIEF).task_weights.control == pytest.approx(2.1456e-6, rel=1e-4)
+    # x_r is the truth's, u_r of the belief reference the model's (Eq. 5 at the true x_r)
+    ref, bref = m.reference, m.belief_reference
+    t = np.linspace(0, 20, 401)
+    np.testing.assert_array_equal(ref.position(t), bref.position(t))
+    np.testing.assert_allclose(bref.steady_input(t), steady_input(ref.position(t), BELIEF.alpha, BELIEF.beta))
+    assert ref.steady_input(np.array([5.0]))[0] == pytest.approx(0.5 * LIVER.peak_force, rel=1e-12)
+
+
+def test_truth_and_belief_in_the_record_and_the_store_key():
+    from graspsim.experiments.sweep import ControllerSpec, SweepPlan
+
+    a, b = Scenario(), Scenario(model=BELIEF)
+    assert a.as_dict()["model"] == a.as_dict()["tissue"]
+    assert b.as_dict()["model"]["alpha"] == BELIEF.alpha and b.as_dict()["tissue"]["alpha"] == LIVER.alpha
+    spec = (ControllerSpec.of("pid"),)
+    pa = SweepPlan(spec, a, ((0.0, 0.0),), (0,))
+    pb = SweepPlan(spec, b, ((0.0, 0.0),), (0,))
+    assert pa.keys() != pb.keys()  # only the belief differs: never the same stored run
+    assert pb.config()["scenario"]["model"]["alpha"] == BELIEF.alpha
+
+
+# ------------------------------------------------------------------ no controller reads the truth
+def _fingerprint(name: str, scenario: Scenario, **options) -> dict[str, np.ndarray]:
+    """What a controller computed from ``scenario`` at reset (and, for MPC, its first plan)."""
+    c = make(name, **options)
+    c.reset(scenario)
+    out = {}
+    for attr in ("_params", "_table", "_state"):
+        if hasattr(c, attr):
+            out[attr] = np.array(getattr(c, attr), dtype=float)
+    if name == "mpc":  # three plans: the cold first solve and two warm re-plans
+        dt = scenario.conventions.sample_period
+        for k in range(int(round(0.25 / dt))):
+            c.act(k, k * dt, np.zeros(2))
+        assert len(c.plans) == 3
+        out["plans"] = np.array(c.plans)
+    return out
+
+
+MODEL_BASED = [
+    ("fldb", {}),
+    ("feedforward", {}),
+    ("pid", {}),
+    ("olopt", {"control_interval": 0.1, "tol": 1e-8}),
+    ("mpc", {"control_interval": 0.01, "prediction_horizon": 0.2, "applied_horizon": 0.1}),
+]
+
+
+@pytest.mark.parametrize("name,options", MODEL_BASED, ids=[n for n, _ in MODEL_BASED])
+def test_no_controller_reads_the_truth(name, options):
+    """Two truths with the same task and the same belief must give the same law or plan.
+
+    Tolerance: the truths' hold positions agree to one ulp (beta of truth 2 is computed from it),
+    so the tables may differ by ~1e-16 relative; a controller that reads the truth's m, d, alpha
+    or beta differs by O(1) (checked below: the truth given as the belief changes the law).
+    """
+    t1, t2 = _same_task_truths()
+    s1, s2 = _scenario(t1, BELIEF), _scenario(t2, BELIEF)
+    np.testing.assert_allclose(s1.reference_samples().x_ref, s2.reference_samples().x_ref, rtol=1e-13, atol=1e-16)
+    f1, f2 = _fingerprint(name, s1, **options), _fingerprint(name, s2, **options)
+    assert f1.keys() == f2.keys()
+    for k in f1:
+        # IPOPT stops at its tolerance: plans of an identical NLP are identical, of a 1-ulp
+        # different reference within the solver's tolerance
+        tol = 1e-6 if name in ("olopt", "mpc") else 1e-12
+        np.testing.assert_allclose(f1[k], f2[k], rtol=tol, atol=tol * 1e-3, err_msg=f"{name}.{k}")
+    if name != "pid":  # the same check can fail: believing the truth changes the law
+        f_truth = _fingerprint(name, _scenario(t1, None), **options)
+        assert any(not np.allclose(f1[k], f_truth[k], rtol=1e-6) for k in f1), name
+
+
+def test_ekf_models_the_belief():
+    t1, t2 = _same_task_truths()
+    p1, p2 = ekf_params(_scenario(t1, BELIEF)), ekf_params(_scenario(t2, BELIEF))
+    np.testing.assert_array_equal(p1, p2)
+    np.testing.assert_array_equal(p1[:4], [BELIEF.mass, BELIEF.damping, BELIEF.alpha, BELIEF.beta])
+
+
+# ------------------------------------------------------------------ FLDB with a wrong model
+def _fldb_steady_error(truth: TissueParams, model: TissueParams, settling_time: float = 0.1) -> float:
+    """Steady-state error x - r at the hold predicted from Eq. 8-11 under a wrong alpha/beta.
+
+    The plant m x'' + d x' + F_t(x) = u with FLDB's u = m v + d x2 + F_m(x) (the model's mass and
+    damping taken equal to the plant's) gives x'' = a1 x + a2 x' + a3 r - (F_t(x) - F_m(x)) / m.
+    At rest at the hold (x' = x'' = 0, a3 = -a1): a1 (x - r) = dF(x) / m, with
+    dF = alpha_t (e^{beta_t x} - 1) - alpha_m (e^{beta_m x} - 1). Solved exactly (brentq);
+    T(s) of Eq. 10 has DC gain 1 and predicts no error at all.
+    """
+    a1, _, a3 = deadbeat_coefficients(settling_time)
+    assert a3 == -a1
+    r = math.log1p(0.5 * truth.peak_force / truth.alpha) / truth.beta  # the task's hold (truth)
+
+    def g(x):
+        dF = steady_input(x, truth.alpha, truth.beta) - steady_input(x, model.alpha, model.beta)
+        return a1 * x + a3 * r - dF / truth.mass
+
+    return brentq(g, r - 0.5 * r, r + 0.5 * r, xtol=1e-15) - r
+
+
+@pytest.mark.parametrize("scale", [(2.0, 1.0), (1.0, 0.5), (0.5, 2.0)])
+def test_fldb_with_a_wrong_model_leaves_the_predicted_steady_error(scale):
+    """The hold error of the simulated loop equals the prediction, and is far from T(s)'s zero.
+
+    Tolerance 1e-9 m: at rest the held force equals the continuous law and RK4 keeps an
+    equilibrium to round-off, and the transient (poles at -43.9 1/s) has decayed for 8 s.
+    """
+    from graspsim.runner import run
+
+    truth = replace(LIVER, alpha=LIVER.alpha * scale[0], beta=LIVER.beta * scale[1])
+    s = Scenario(tissue=truth, model=LIVER)
+    r = run(make("fldb"), s)
+    k = int(round(8.9 / s.conventions.sample_period))
+    err = r.x[k, 0] - r.x_ref[k, 0]
+    pred = _fldb_steady_error(truth, LIVER)
+    assert abs(pred) > 1e-4  # a real departure from T(s) (0.1 mm or more)
+    assert err == pytest.approx(pred, abs=1e-9)
+    # the linearised loop: e ~ dF(r) / (m a1 - dF'(r)), correct to first order in the error
+    a1 = deadbeat_coefficients(0.1)[0]
+    x_h = r.x_ref[k, 0]
+    dF = steady_input(x_h, truth.alpha, truth.beta) - steady_input(x_h, LIVER.alpha, LIVER.beta)
+    dK = truth.alpha * truth.beta * math.exp(truth.beta * x_h) - LIVER.alpha * LIVER.beta * math.exp(LIVER.beta * x_h)
+    lin = dF / (truth.mass * a1 - dK)
+    assert lin == pytest.approx(pred, rel=0.1)
+
+
+def test_fldb_with_the_right_model_holds_exactly():
+    """Control for the test above: with the belief equal to the truth the hold error is round-off."""
+    from graspsim.runner import run
+
+    s = Scenario(model=LIVER)
+    r = run(make("fldb"), s)
+    k = int(round(8.9 / s.conventions.sample_period))
+    assert abs(r.x[k, 0] - r.x_ref[k, 0]) < 1e-9
+
+
+# ------------------------------------------------------------------ the map
+def test_parse_scales():
+    assert mismatch.parse_scales("0.33:3:9", "--alpha-scale")[0] == pytest.approx(0.33)
+    v = mismatch.parse_scales("0.33:3:9", "--alpha-scale")
+    assert v[-1] == pytest.approx(3.0) and len(v) == 9
+    assert np.allclose(np.diff(np.log(v)), math.log(3 / 0.33) / 8)  # log-spaced
+    assert mismatch.parse_scales("0.5,2", "x") == (0.5, 2.0)
+    for bad in ("0:3:9", "-1:3:3", "3:1:4", "1:2:0", "1:2", "a", "nan", "1:inf:3", "0", "1,1"):
+        with pytest.raises(ConfigError):
+            mismatch.parse_scales(bad, "--alpha-scale")
+
+
+def test_cell_truth_scales_the_model():
+    s = Scenario(tissue=replace(LIVER, mass=3.0), model=LIVER)
+    c = mismatch.cell_scenario(s, 2.0, 0.5)
+    assert (c.tissue.alpha, c.tissue.beta, c.tissue.mass) == (50.0, 7.5, 3.0)
+    assert c.belief == LIVER
+
+
+@pytest.mark.parametrize("argv", [
+    ["--alpha-scale", "0:3:9"],
+    ["--beta-scale", "3:1:4"],
+    ["--model-alpha", "-1"],
+    ["--model-beta", "0"],
+    ["--model-tissue", "qlv"],
+    ["--model-tissue", "nonsense"],
+    ["--controllers", "pid,nope"],
+])
+def test_mismatch_bad_input_exits_2_writing_nothing(tmp_path, capsys, argv):
+    from graspsim.cli import main
+
+    out = tmp_path / "m"
+    assert main(["mismatch", "--out", str(out), "--no-progress", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("graspsim: error:")
+    assert not out.exists()
+
+
+def test_model_options_from_flags_and_toml(tmp_path):
+    from graspsim.cli import build_parser
+    from graspsim.commands.common import scenario_from_args
+
+    p = build_parser()
+    s = scenario_from_args(p.parse_args(["run", "--model-alpha", "50", "--beta", "20"]))
+    assert s.tissue.beta == 20.0 and s.belief.beta == 20.0 and s.belief.alpha == 50.0 and s.tissue.alpha == 25.0
+    assert scenario_from_args(p.parse_args(["run"])).model is None
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[tissue]\nalpha = 30.0\n[model.tissue]\nname = "exponential"\nbeta = 10.0\n')
+    s = scenario_from_args(p.parse_args(["run", "--config", str(cfg), "--model-mass", "4"]))
+    assert (s.tissue.alpha, s.belief.alpha, s.belief.beta, s.belief.mass, s.tissue.beta) == (30.0, 30.0, 10.0, 4.0, 15.0)
+    for text in ('[model.tissue]\npeak_force = 3.0\n', '[model.tissue]\nname = "qlv"\n', '[model]\nalpha = 3.0\n',
+                 '[model.tissue]\nalpha = -3.0\n'):
+        cfg.write_text(text)
+        with pytest.raises(ConfigError):
+            scenario_from_args(p.parse_args(["run", "--config", str(cfg)]))
+
+
+def test_tiny_mismatch_map_writes_and_resumes(tmp_path, capsys):
+    """2 x 2 cells x 2 seeds of PID and FLDB at 1 ms: outputs, statistics, per-cell truth, resume."""
+    import csv
+
+    from graspsim.cli import main
+    from graspsim.runner import run
+
+    out = tmp_path / "mm"
+    argv = ["mismatch", "--alpha-scale", "0.5:2:2", "--beta-scale", "0.8,1.25", "--seeds", "2",
+            "--controllers", "pid,fldb", "--sample-period", "1e-3", "--workers", "1", "--no-progress",
+            "--out", str(out)]
+    assert main(argv) == 0
+    for f in ("results.csv", "results.json", "mismatch_map_measured.png", "mismatch_map_true.png", "store.sqlite"):
+        assert (out / f).is_file(), f
+    res = json.loads((out / "results.json").read_text())
+    assert res["sweep"]["n_runs"] == 16 and res["sweep"]["resumed_from"] == 0
+    cells = res["cells_measured"]
+    assert [(c["alpha_scale"], c["beta_scale"]) for c in cells] == [(0.5, 0.8), (0.5, 1.25), (2.0, 0.8), (2.0, 1.25)]
+    assert all(c["n_seeds"] == 2 and set(c["win_probability"]) == {"pid", "fldb"} for c in cells)
+    assert all(abs(sum(c["win_probability"].values()) - 1.0) < 1e-12 for c in cells)
+    assert not any(c["significant"] for c in cells)  # 2 seeds: p >= 0.5 (stats.py)
+    assert res["config"]["cells"][2]["scenario"]["tissue"]["alpha"] == 50.0
+    assert res["config"]["cells"][2]["scenario"]["model"]["alpha"] == 25.0
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 16 and len({r["key"] for r in rows}) == 16
+    # a row is the run of its cell's truth under the liver model, redone here directly
+    row = next(r for r in rows if (r["alpha_scale"], r["beta_scale"], r["controller"], r["seed"]) == ("2.0", "0.8", "fldb", "1"))
+    s = Scenario(tissue=replace(LIVER, alpha=50.0, beta=12.0), model=LIVER,
+                 conventions=Conventions(sample_period=1e-3)).with_noise(5.0, 5.0, 1)
+    assert float(row["J_measured"]) == run(make("fldb"), s).costs["measured"].total
+    # the same command again resumes: nothing is run twice
+    assert main(argv) == 0
+    res2 = json.loads((out / "results.json").read_text())
+    assert res2["sweep"]["resumed_from"] == 16
+    assert res2["cells_measured"] == cells
