@@ -81,11 +81,11 @@ def _fingerprint(name: str, scenario: Scenario, **options) -> dict[str, np.ndarr
     for attr in ("_params", "_table", "_state"):
         if hasattr(c, attr):
             out[attr] = np.array(getattr(c, attr), dtype=float)
-    if name == "mpc":  # three plans: the cold first solve and two warm re-plans
+    if name.startswith("mpc"):  # the cold first solve and warm re-plans over 0.25 s
         dt = scenario.conventions.sample_period
         for k in range(int(round(0.25 / dt))):
             c.act(k, k * dt, np.zeros(2))
-        assert len(c.plans) == 3
+        assert len(c.plans) >= 3
         out["plans"] = np.array(c.plans)
     return out
 
@@ -96,6 +96,7 @@ MODEL_BASED = [
     ("pid", {}),
     ("olopt", {"control_interval": 0.1, "tol": 1e-8}),
     ("mpc", {"control_interval": 0.01, "prediction_horizon": 0.2, "applied_horizon": 0.1}),
+    ("mpc_rti", {"control_interval": 0.01, "prediction_horizon": 0.2, "applied_horizon": 0.05}),
 ]
 
 
@@ -115,7 +116,7 @@ def test_no_controller_reads_the_truth(name, options):
     for k in f1:
         # IPOPT stops at its tolerance: plans of an identical NLP are identical, of a 1-ulp
         # different reference within the solver's tolerance
-        tol = 1e-6 if name in ("olopt", "mpc") else 1e-12
+        tol = 1e-6 if name in ("olopt", "mpc", "mpc_rti") else 1e-12
         np.testing.assert_allclose(f1[k], f2[k], rtol=tol, atol=tol * 1e-3, err_msg=f"{name}.{k}")
     if name != "pid":  # the same check can fail: believing the truth changes the law
         f_truth = _fingerprint(name, _scenario(t1, None), **options)
