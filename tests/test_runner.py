@@ -11,7 +11,7 @@ from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run
 
 
-CONTROLLERS = ("feedforward", "fldb", "mpc", "olopt", "pid")
+CONTROLLERS = ("feedforward", "fldb", "mpc", "mpc_rti", "olopt", "pid")
 
 
 def test_every_controller_is_checked_fast_against_plain():
@@ -29,8 +29,12 @@ def test_compiled_loop_equals_plain_loop(name, backend, short):
     pid, fldb and EKF laws); the loops are stable, so the difference stays within 1e-12 of
     the signal's scale (measured <= 3e-10 relative per element, <= 3e-16 of max|x|). MPC
     re-plans from inputs that differ at that round-off, and its solver answers agree to
-    the same bound (measured 8e-15 of max|x|, 3e-14 N in u).
+    the same bound (measured 8e-15 of max|x|, 3e-14 N in u). mpc_rti re-plans every 1 ms, so
+    2000 QPs (HPIPM's interior point, 3 iterations each) propagate that round-off in 2 s:
+    measured 2.3e-12 of max|x|, so its bound is 1e-10 of the scale (1e-11 m here), far below any
+    physical effect and still a test that a different law on either path would fail.
     """
+    rel = 1e-10 if name == "mpc_rti" else 1e-12
     sc = short.with_noise(5.0, 5.0, seed=11)
     fast = run(make(name), sc, backend=backend, fast=True)
     plain = run(make(name), sc, backend=backend, fast=False)
@@ -41,9 +45,9 @@ def test_compiled_loop_equals_plain_loop(name, backend, short):
         np.testing.assert_array_equal(fast.x, plain.x)
         assert fast.cost == plain.cost
     else:
-        assert np.max(np.abs(fast.x - plain.x)) <= 1e-12 * np.max(np.abs(fast.x))
-        assert np.max(np.abs(fast.u_cmd - plain.u_cmd)) <= 1e-12 * np.max(np.abs(fast.u_cmd))
-        assert fast.cost.total == pytest.approx(plain.cost.total, rel=1e-12)
+        assert np.max(np.abs(fast.x - plain.x)) <= rel * np.max(np.abs(fast.x))
+        assert np.max(np.abs(fast.u_cmd - plain.u_cmd)) <= rel * np.max(np.abs(fast.u_cmd))
+        assert fast.cost.total == pytest.approx(plain.cost.total, rel=rel)
 
 
 @pytest.mark.parametrize("backend", ["ode", "mujoco"])
