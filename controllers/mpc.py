@@ -4,10 +4,23 @@ At each re-plan time t_c (every ``applied_horizon`` t_a seconds, from t = 0) the
 controller solves the problem of Sec. IV-C over [t_c, t_c + t_p]
 (``prediction_horizon``) from the current state estimate, with a floating final
 state (optionally a terminal cost Phi, Eq. 24), by the collocation of
-:mod:`graspsim.controllers.transcription`. The first t_a of the plan is applied by
-holding each interval's force over its samples; then it re-plans. The paper
-takes t_p = t_a = 1 s (Sec. V). Beyond t_f the reference holds its last value
-(rest at 0).
+:mod:`graspsim.controllers.transcription`. The first t_a of the plan is applied,
+one force per sample, then it re-plans. The paper takes t_p = t_a = 1 s (Sec. V).
+Beyond t_f the reference holds its last value (rest at 0).
+
+Plan parameterization (``control``, ``feedforward``): by default each plan is a
+correction held per interval on top of the feedforward of Eq. 1 along the reference,
+u(t) = u_ff(t) + delta_k on interval k (u_ff taken at each sample's midpoint, as the
+``feedforward`` controller does), so the feedforward is a feasible plan of every solve.
+Noise-free on the paper's liver (0.1 ms) this gives J = 6.139e-7 (feedforward 6.185e-7,
+OLOPT 5.985e-7); a correction per collocation point (``control="collocation"``, OLOPT's
+default) gives 6.1386e-7, 5e-5 lower, at ~20 % more time per solve (fatrop's stage has
+nu = 3d instead of 1 + 2d); the former held force without the feedforward
+(``control="hold", feedforward=False``) gave 6.462e-7. Warm fatrop solves re-planning every
+10 ms (as ``graspsim.bench.mpc_solves``), fastest / 10th percentile of 3 x 2000, measured
+on a loaded 2-core machine (medians there were 2-6 ms, load-bound): former 1.26 / 1.35 ms,
+the held correction 1.35 / 1.43 ms (+6 %: f(x_r, u_ff) is one more exp per point), per
+collocation point 1.53 / 1.65 ms.
 
 The solver is built once per structure and each solve is warm-started from the
 previous solution shifted by t_a (primal and dual). Every solve is recorded
@@ -76,7 +89,15 @@ from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
 from graspsim.controllers.rti import HESSIANS, rti_solver
-from graspsim.controllers.transcription import SOLVERS, TranscriptionOptions, problem, samples_per_interval
+from graspsim.controllers.transcription import (
+    SOLVERS,
+    ReferenceWindow,
+    TranscriptionOptions,
+    feedforward_samples,
+    problem,
+    sample_plan,
+    samples_per_interval,
+)
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 ESTIMATORS = ("measurement", "ekf")
@@ -104,8 +125,13 @@ class MPC(Controller):
         prediction_horizon: t_p in [s] (paper: 1 s); a multiple of ``control_interval``.
         applied_horizon: t_a in [s] (paper: 1 s), <= t_p; a multiple of ``control_interval``, or
             shorter than it (a whole number of sample periods: re-plans inside an interval).
-        control_interval: h, the hold time of each planned force, in [s].
-        input_limit: |u| <= input_limit [N] in each plan, or None (default: unconstrained, as OLOPT).
+        control_interval: h, the mesh interval in [s].
+        control: ``"hold"`` (default: one correction per interval) or ``"collocation"`` (one per
+            collocation point, interpolated to each sample); see
+            :class:`~controllers.transcription.TranscriptionOptions`.
+        feedforward: plan delta in u = u_ff + delta (default) rather than u itself.
+        input_limit: |u| <= input_limit [N] at the collocation points of each plan (the applied
+            force is clipped to it at every sample), or None (default: unconstrained, as OLOPT).
         terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2, e = x - x_r
             at t_c + t_p; (0, 0) is the floating end of the paper.
         estimator: ``"measurement"`` or ``"ekf"``.
@@ -128,6 +154,8 @@ class MPC(Controller):
         prediction_horizon: float = 1.0,
         applied_horizon: float = 1.0,
         control_interval: float = 0.01,
+        control: str = "hold",
+        feedforward: bool = True,
         input_limit: float | None = None,
         terminal_weights: tuple[float, float] = (0.0, 0.0),
         estimator: str = "ekf",
@@ -172,7 +200,8 @@ class MPC(Controller):
         self.rti_hessian = rti_hessian
         self.rti_fallback = bool(rti_fallback)
         self.transcription = TranscriptionOptions(
-            control_interval=control_interval, degree=degree, scheme=scheme, terminal="free",
+            control_interval=control_interval, control=control, feedforward=feedforward,
+            degree=degree, scheme=scheme, terminal="free",
             tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"), solver=solver,
         )
         self.n_intervals = _intervals("prediction_horizon", prediction_horizon, control_interval)
@@ -185,7 +214,7 @@ class MPC(Controller):
         self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
         self.solves: list[dict] = []
         self.plans: list[np.ndarray] = []
-        """The whole planned force sequence (K,) of each solve, beside ``solves`` [N]."""
+        """The planned force at the collocation points (K, d) of each solve, beside ``solves`` [N]."""
         self.plan_states: list[tuple[int, np.ndarray]] = []
         """(solve index, (t [s], x1 [m], x2 [m/s]) at the K+1 mesh times (K+1, 3)) of every
         ``_plan_state_every``-th solve, within :data:`PLAN_STATE_VALUES` (thinned by halves)."""
@@ -233,6 +262,7 @@ class MPC(Controller):
         self._ref_tables = {0: self._problem.reference_table(self._reference, self._n_mesh)}
         x1r, x2r, _ = self._reference.evaluate(np.arange(self._n) * dt + self.prediction_horizon)
         self._terminal_table = np.stack([x1r, x2r], axis=1)
+        self._uff = feedforward_samples(self.transcription, self._reference, self._n, dt)
         self._table = np.zeros((self._n, 1))
         self._next = 0
         self._prev = None
@@ -277,7 +307,10 @@ class MPC(Controller):
         self._keep_plan_state(sol)
         k1 = min(k + self._n_applied, self._n)
         n_used = -(-(k1 - k) // self._per)  # intervals of the plan applied (the first, for t_a < h)
-        self._table[k:k1, 0] = np.repeat(sol.u[:n_used], self._per)[: k1 - k]
+        u = self._uff[k:k1] + sample_plan(self.transcription, sol.control[:n_used], self._per)[: k1 - k]
+        if self.input_limit is not None:  # the bound holds at the collocation points; keep it at every sample
+            u = np.clip(u, -self.input_limit, self.input_limit)
+        self._table[k:k1, 0] = u
         self.solves.append({
             "t": float(t), "wall_time": sol.stats["wall_time"], "iterations": sol.stats["iterations"],
             "status": sol.stats["status"], "objective": sol.objective, "warm": start is not None,
@@ -298,14 +331,14 @@ class MPC(Controller):
             self.plan_states = self.plan_states[::2]
             self._plan_state_every *= 2
 
-    def _ref_window(self, k: int) -> np.ndarray:
-        """(K, d, 3) reference samples of the horizon from sample k (:meth:`CollocationProblem.reference_samples`)."""
+    def _ref_window(self, k: int) -> ReferenceWindow:
+        """The reference over the horizon from sample k (:meth:`CollocationProblem.reference_samples`)."""
         phase, j = k % self._per, k // self._per
         table = self._ref_tables.get(phase)
         if table is None:
             table = self._ref_tables[phase] = self._problem.reference_table(
                 self._reference, self._n_mesh, offset=phase * self._dt)
-        return table[j : j + self.n_intervals]
+        return table.window(j, self.n_intervals)
 
     def _terminal_reference(self, t: float) -> tuple[float, float]:
         """x_r(t + t_p), the target of the terminal cost Phi (the reference rests at 0 after t_f).

@@ -2,15 +2,27 @@
 
 :class:`OptimalOpenLoop` solves min J over [0, t_f] with x(0) = x(t_f) = 0 (Eq. 18)
 by the direct collocation of :mod:`graspsim.controllers.transcription` (input unconstrained
-by default, as in the paper) and applies the solution as a table: each control
-value is held over the samples of its interval. Solutions are cached by their
-inputs (in memory, and optionally as ``.npz`` files in ``cache_dir``), so a sweep
-never solves the same problem twice.
+by default, as in the paper) and applies the solution as a table of one force per sample.
+The plan is a correction on top of the feedforward of Eq. 1 along the reference,
+u(t) = u_ff(t) + delta(t), with delta one value per collocation point (default) and
+between them the interval's interpolant, taken at each sample's midpoint (``control``,
+``feedforward``). delta = 0 is the feedforward controller's own table and a feasible point
+of the NLP, so the optimum can only cost less; measured by the runner on the paper's liver
+(0.1 ms): J = 5.985e-7 against the feedforward's 6.185e-7, the NLP's J within 1e-5 of the
+continuous optimum (the indirect BVP below). The former plan, one force held per 10 ms
+interval without the feedforward (``control="hold", feedforward=False``), cost 6.309e-7,
+more than the feedforward: the held force's own error falls as h^2 (7.91e-7, 6.31e-7,
+6.05e-7, 5.99e-7 at h = 20, 10, 5, 2 ms; ~h^2/12 rho int u_r'^2 dt = 2.9e-8 of its 3.2e-8
+excess at 10 ms), and it reached 17x the feedforward's J on other tissues and ramps (315x on
+a lightly damped one, whose resonance the held steps ring).
+
+Solutions are cached by their inputs (in memory, and optionally as ``.npz`` files in
+``cache_dir``), so a sweep never solves the same problem twice.
 
 Two independent checks of optimality:
 
 * :func:`pontryagin_residual`: the costates recovered from the NLP multipliers
-  satisfy Eq. 23, u - u_r = -lambda2 / (2 rho m);
+  satisfy Eq. 23, u - u_r = -lambda2 / (2 rho m), at every collocation point;
 * :func:`solve_pontryagin_bvp`: the indirect method, Eq. 19-22 with u eliminated
   by Eq. 23, solved as a two-point BVP by ``scipy.integrate.solve_bvp``.
 """
@@ -31,7 +43,9 @@ from graspsim.controllers.transcription import (
     CollocationProblem,
     CollocationSolution,
     TranscriptionOptions,
+    feedforward_samples,
     problem,
+    sample_plan,
     samples_per_interval,
 )
 from graspsim.cost import stage_cost
@@ -79,12 +93,16 @@ def solve_open_loop(
 
 @register("olopt")
 class OptimalOpenLoop(Controller):
-    """Optimal open loop of Sec. IV-C applied as a table of held forces.
+    """Optimal open loop of Sec. IV-C applied as a table of one force per sample.
 
     Args:
-        control_interval: h, the hold time of each optimal force value, in [s] (default 10 ms).
+        control_interval: h, the mesh interval in [s] (default 10 ms); it divides t_f.
+        control: ``"collocation"`` (default: one value per collocation point, interpolated to
+            each sample) or ``"hold"`` (one value per interval, held).
+        feedforward: optimise delta in u = u_ff + delta (default) rather than u itself.
         degree, scheme: collocation (see :mod:`graspsim.controllers.transcription`).
-        input_limit: |u| <= input_limit [N] in the optimisation, or None (paper: unconstrained).
+        input_limit: |u| <= input_limit [N] at the collocation points of the optimisation (the
+            table is clipped to it at every sample), or None (paper: unconstrained).
         tol, max_iter: IPOPT settings.
         cache_dir: directory for ``.npz`` solution files, or None for the in-memory cache only.
     """
@@ -95,6 +113,8 @@ class OptimalOpenLoop(Controller):
         self,
         *,
         control_interval: float = 0.01,
+        control: str = "collocation",
+        feedforward: bool = True,
         degree: int = 3,
         scheme: str = "radau",
         input_limit: float | None = None,
@@ -103,8 +123,8 @@ class OptimalOpenLoop(Controller):
         cache_dir: str | None = None,
     ) -> None:
         self.transcription = TranscriptionOptions(
-            control_interval=control_interval, degree=degree, scheme=scheme,
-            terminal="fixed", tol=tol, max_iter=max_iter,
+            control_interval=control_interval, control=control, feedforward=feedforward,
+            degree=degree, scheme=scheme, terminal="fixed", tol=tol, max_iter=max_iter,
         )
         if input_limit is not None:
             require_positive("input_limit", input_limit)
@@ -138,7 +158,7 @@ class OptimalOpenLoop(Controller):
             sol = solve_open_loop(scenario, options=self.transcription, input_limit=self.input_limit,
                                   keep_problem=False)  # the solution is cached: the NLP is not needed again
             entry = {
-                "u": sol.u, "t_mesh": sol.t_mesh, "x_mesh": sol.x_mesh,
+                "u": sol.u, "control": sol.control, "t_mesh": sol.t_mesh, "x_mesh": sol.x_mesh,
                 "objective": np.array(sol.objective), "stats": sol.stats,
             }
             if path:
@@ -152,11 +172,14 @@ class OptimalOpenLoop(Controller):
         _CACHE[key] = entry
         self.solution = entry
         self._stats = dict(entry["stats"], objective=float(entry["objective"]), cached=cached, key=key)
-        u = np.repeat(entry["u"], per)
         n = scenario.n_samples
-        if u.shape[0] != n:
+        delta = sample_plan(self.transcription, entry["control"], per)
+        if delta.shape[0] != n:
             raise ConfigError("control_interval", self.transcription.control_interval,
                               "allowed: an interval that divides t_final")
+        u = feedforward_samples(self.transcription, scenario.belief_reference, n, dt) + delta
+        if self.input_limit is not None:  # the bound holds at the collocation points; keep it at every sample
+            u = np.clip(u, -self.input_limit, self.input_limit)
         self._table = u[:, None].copy()
 
     def act(self, k, t, y) -> float:
@@ -197,22 +220,26 @@ def add_solutions(entries: dict[str, dict]) -> None:
 def pontryagin_residual(sol: CollocationSolution, scenario) -> dict[str, float]:
     """How well the collocation solution meets Eq. 23, 2 rho (u - u_r) + lambda2 / m = 0.
 
-    The control is held on each interval, so the exact discrete condition is the
-    interval mean of Eq. 23 with the quadrature weights; pointwise it holds up to
-    the variation of u_r and lambda2 within one interval. Returns both, in [N]:
-    ``interval`` = max_k |u_k - sum_j B_j (u_r - lambda2 / (2 rho m))(t_kj)|,
-    ``pointwise`` = max_kj |u_k - (u_r - lambda2 / (2 rho m))(t_kj)|, and
-    ``scale`` = max |u - u_r|.
+    With u* = u_r - lambda2 / (2 rho m) at the collocation points t_kj, the NLP's own
+    stationarity in its control values is Eq. 23 at every point (``control="collocation"``)
+    or its quadrature-weighted mean over each interval (``"hold"``: one value per interval).
+    Returns, in [N]: ``discrete`` = that condition's largest violation, max_kj |u - u*| or
+    max_k |sum_j B_j (u - u*)(t_kj)|; ``pointwise`` = max_kj |u - u*| (for ``"hold"`` it holds
+    only up to the variation of u* - u_ff within one interval); ``scale`` = max |u - u_r|.
     """
     m = scenario.belief.mass
     rho = scenario.task_weights.rho(scenario.belief)
-    B = sol.weights
     u_star = sol.u_ref_colloc - sol.costate[:, :, 1] / (2.0 * rho * m)  # Eq. 23 solved for u
-    mean = (u_star * B[None, :]).sum(axis=1)
+    err = sol.u - u_star  # (K, d)
+    pointwise = float(np.max(np.abs(err)))
+    if sol.control_kind == "hold":
+        discrete = float(np.max(np.abs((err * sol.weights[None, :]).sum(axis=1))))
+    else:
+        discrete = pointwise
     return {
-        "interval": float(np.max(np.abs(sol.u - mean))),
-        "pointwise": float(np.max(np.abs(sol.u[:, None] - u_star))),
-        "scale": float(np.max(np.abs(sol.u[:, None] - sol.u_ref_colloc))),
+        "discrete": discrete,
+        "pointwise": pointwise,
+        "scale": float(np.max(np.abs(sol.u - sol.u_ref_colloc))),
     }
 
 

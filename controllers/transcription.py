@@ -7,62 +7,91 @@ The problem (Eq. 12, with J of Eq. 4 and the dynamics of Eq. 3)::
 
 Scheme
 ------
-* Uniform mesh of ``K`` intervals of length ``h = control_interval`` (default 10 ms).
-* The control is **piecewise constant**, one value per interval. ``h`` is a whole
-  number of sample periods, so the plan is applied exactly by holding each value
-  over its samples (the runner's zero-order hold), with no interpolation.
-* The state is a Lagrange polynomial of degree ``d = 3`` on each interval through
+* Uniform mesh of ``K`` intervals of length ``h = control_interval`` (default 10 ms);
+  ``h`` is a whole number of sample periods.
+* The plan is a **correction on top of the feedforward** (``feedforward=True``, default):
+  u(t) = u_ff(t) + delta(t), u_ff being Eq. 1 along the reference
+  (:func:`graspsim.controllers.feedforward.feedforward_force`), and the NLP is written in
+  the deviation from the reference, z = (x - x_r) / S, with dynamics
+  f(x_r + S z, u_ff + delta) - f(x_r, u_ff) (x_r' = f(x_r, u_ff) by Eq. 1). These vanish
+  exactly at z = 0, delta = 0: **the feedforward is a feasible point of the NLP**, so the optimum
+  can only cost less, and the corners of the reference (kinks of u_ff) stay out of the
+  polynomials the collocation fits (the smooth correction and deviation are fitted instead;
+  without this, u_ff's kinks inside an interval put ~1e-4 m/s between the NLP's state and
+  the simulated one). ``feedforward=False`` optimises u and x themselves.
+* The control values (``control``): ``"collocation"``: one value per collocation point
+  (d per interval), the plan between them the interval's Lagrange interpolant of degree
+  d - 1; ``"hold"``: one value per interval. Either way the runner gets **one force per
+  sample**: u_ff at the sample's midpoint (the feedforward controller's table, so delta = 0
+  is that controller exactly) plus delta at the midpoint (:func:`sample_plan`).
+* The state (deviation) is a Lagrange polynomial of degree ``d = 3`` on each interval through
   the interval's start and ``d`` Radau (default) or Legendre points; the dynamics
   are enforced at the collocation points; continuity joins the intervals.
   Radau-IIA of degree 3 is order 5 in ``h`` on smooth stretches.
 * The integrand (:func:`graspsim.cost.stage_cost`) is integrated with the
-  collocation quadrature weights ``B``; the reference x_r and u_r (Eq. 5) are
-  evaluated at the collocation points (:class:`graspsim.reference.Reference`)
+  collocation quadrature weights ``B``; the reference x_r, u_r (Eq. 5) and u_ff are
+  evaluated at the collocation and mesh points (:class:`ReferenceWindow`)
   and passed as **parameters**, as is the initial state: the solver is built once
-  per structure (K, h, scheme, terminal condition, weights, tissue) and reused for
-  every solve (MPC re-plans, OLOPT sweeps).
+  per structure (K, h, scheme, control, terminal condition, weights, tissue) and reused
+  for every solve (MPC re-plans, OLOPT sweeps).
 
-Scaling: the decision states are x1 / max_position and x2 / max_velocity, the
-force is in N, and the objective is J / rho (N^2 s), so the solver's tolerance
-``tol`` (default 1e-10) applies to O(1) quantities.
+Why (issue 8, measured on the paper's liver at 0.1 ms): one force held per 10 ms interval
+without the feedforward gave J = 6.309e-7 > the feedforward's 6.185e-7; its excess over the
+continuous optimum (5.982e-7, the indirect BVP) falls as h^2 (+32 %, +5.4 %, +1.2 %, +0.18 %
+at h = 20, 10, 5, 2 ms), while the solver tolerance (1e-10 to 1e-12), the scheme (Legendre)
+or the degree (5) change it by < 1e-5, and the runner's rectangle rule differs from the NLP's
+quadrature by 5e-4 (O(dt): 5.8e-3, 5.0e-4, 4.9e-5 at dt = 1, 0.1, 0.01 ms, the same for
+every plan). Now: 5.985e-7 (``"collocation"``) and 5.985e-7 (``"hold"``, 7e-6 higher).
+
+Scaling: the decision states are (x1 - x1r) / max_position and (x2 - x2r) / max_velocity
+(x1 / max_position, x2 / max_velocity without the feedforward), the force is in N, and
+the objective is J / rho (N^2 s), so the solver's tolerance ``tol`` (default 1e-10)
+applies to O(1) quantities.
 
 Layout and solvers
 ------------------
 Variables and constraints are ordered stage by stage, as a multi-stage optimal-control
 problem: ``w = [z_0, u_0, zc_0, z_1, u_1, zc_1, ..., z_K]`` (z_k the scaled mesh state,
-u_k the held force, zc_k the 2d scaled collocation states) and
+u_k the nu control values of interval k (nu = d or 1), zc_k the 2d scaled collocation
+states) and
 ``g = [cont_0, coll_0, x(t0) - x0, cont_1, coll_1, ..., (x(t0+T) - x_f)]`` with continuity
 written as the "gap-closing" ``z_{k+1} - sum_r D_r z_kr``. That is the structure fatrop
-needs (state z_k, "control" (u_k, zc_k) of 1 + 2d, path rows coll_k), and it keeps the KKT
+needs (state z_k, "control" (u_k, zc_k) of nu + 2d, path rows coll_k), and it keeps the KKT
 matrix banded for the others. ``TranscriptionOptions.solver`` picks the NLP solver:
 
 * ``"ipopt"`` (default here, OLOPT's): IPOPT with MUMPS on the sparse KKT system;
 * ``"fatrop"``: CasADi's fatrop plugin, an IPOPT-like filter interior point that factors
   the KKT system by a Riccati recursion over the stages (manual structure N = K,
-  nx = 2, nu = 1 + 2d). On MPC's problem (K = 100, d = 3) it does the same iterations as
+  nx = 2, nu = nu + 2d). On MPC's problem (K = 100, d = 3) it does the same iterations as
   IPOPT at about 40 % of IPOPT's time per solve, and lands on IPOPT's optimum to ~1e-10
   (MPC's default);
 * ``"sqp"``: ``sqpmethod`` with exact Hessian and the ``qrqp`` QP solver (sparse QR): about
   70 % of IPOPT's time per warm solve; its QP tolerances leave ~1e-6 N in u when a bound is
   active.
 
-Costates: with the collocation residual written as ``h f(x_j, u) - h x'(t_j)``, the
+Costates: with the collocation residual written as ``h f(x_j, u_j) - h x'(t_j)`` (less
+``h x_r'(t_j)`` in the deviation form, which leaves its derivatives unchanged), the
 Lagrangian of the NLP is a quadrature of the continuous one, ``J + int lambda^T (f - x') dt``,
 so the Pontryagin costate at collocation point j is (Radau/Gauss costate mapping)
 ``lambda(t_j) = S^-1 mu_j / (c B_j)`` with ``mu_j`` IPOPT's multiplier of that residual,
 ``S`` the state scaling and ``c = 1/rho`` the objective scaling (:meth:`CollocationProblem.solve`)
 (the multipliers of IPOPT and fatrop agree; those of ``"sqp"`` to its QP tolerance).
+Stationarity in the control values is then Eq. 23 at each collocation point (``"collocation"``)
+or its B-weighted mean over the interval (``"hold"``): :func:`graspsim.controllers.olopt.pontryagin_residual`.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 import time as _time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
+from graspsim.controllers.feedforward import feedforward_force, sample_times
 from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
 from graspsim.params import CostWeights, TissueParams
@@ -70,8 +99,11 @@ from graspsim.reference import Reference
 from graspsim.tissue import casadi_dynamics
 
 SCHEMES = ("radau", "legendre")
+CONTROLS = ("collocation", "hold")
 SOLVERS = ("ipopt", "fatrop", "sqp")
 TERMINALS = ("fixed", "free")
+NREF = 4
+"""Reference values per collocation point: x1r [m], x2r [m/s], u_r [N] (Eq. 5), u_ff [N] (Eq. 1)."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +111,15 @@ class TranscriptionOptions:
     """Structure and solver settings of the collocation problem."""
 
     control_interval: float = 0.01
-    """h: mesh interval and hold time of each control value, in [s]; a multiple of the sample period."""
+    """h: mesh interval in [s]; a multiple of the sample period."""
+    control: str = "collocation"
+    """``"collocation"``: one force per collocation point (d per interval), the plan between them
+    the interval's Lagrange interpolant of degree d - 1, applied sample by sample; ``"hold"``: one
+    force per interval, held over its samples (the former scheme, kept for comparison)."""
+    feedforward: bool = True
+    """Optimise a correction delta on top of Eq. 1 along the reference, u(t) = u_ff(t) + delta(t)
+    (:func:`graspsim.controllers.feedforward.feedforward_force`): delta = 0, the feedforward
+    controller's own plan, is then feasible; False: optimise u(t) itself."""
     degree: int = 3
     """Collocation points per interval (polynomial degree of the state)."""
     scheme: str = "radau"
@@ -101,6 +141,9 @@ class TranscriptionOptions:
         if not isinstance(self.degree, int) or not 1 <= self.degree <= 9:
             raise ConfigError("degree", self.degree, "allowed: an integer in 1..9")
         require_choice("scheme", self.scheme, SCHEMES)
+        require_choice("control", self.control, CONTROLS)
+        if not isinstance(self.feedforward, bool):
+            raise ConfigError("feedforward", self.feedforward, "allowed: true or false")
         require_choice("terminal", self.terminal, TERMINALS)
         require_positive("tol", self.tol)
         require_choice("solver", self.solver, SOLVERS)
@@ -145,9 +188,14 @@ class CollocationSolution:
     x_colloc: np.ndarray
     """States at the collocation points, (K, d, 2)."""
     u: np.ndarray
-    """Control held on each interval, (K,)."""
+    """Force at the collocation points, u_ff + delta (or u itself), (K, d)."""
+    control: np.ndarray
+    """The NLP's control values: (K, d) per collocation point or (K, 1) held; delta if
+    ``feedforward`` else u. :func:`sample_plan` turns them into a force per sample."""
     u_ref_colloc: np.ndarray
     """u_r at the collocation points, (K, d)."""
+    u_ff_colloc: np.ndarray
+    """u_ff of Eq. 1 along the reference at the collocation points (0 without ``feedforward``), (K, d)."""
     costate: np.ndarray
     """Pontryagin costates lambda(t_kj) from the NLP multipliers, (K, d, 2)."""
     objective: float
@@ -156,8 +204,23 @@ class CollocationSolution:
     """Quadrature weights B_j of the collocation points on [0, 1], (d,); they sum to 1."""
     stats: dict
     """status, success, iterations, wall_time [s]."""
+    control_kind: str = "collocation"
+    """``TranscriptionOptions.control`` of the problem that gave this solution."""
     raw: dict = field(repr=False, default_factory=dict)
     """Scaled x, lam_g, lam_x of the NLP (for warm starts)."""
+
+
+class ReferenceWindow(NamedTuple):
+    """The reference over a horizon of K intervals, as the NLP's parameters take it."""
+
+    points: np.ndarray
+    """(K, d, NREF): x1r [m], x2r [m/s], u_r [N], u_ff [N] at the collocation points."""
+    mesh: np.ndarray
+    """(K+1, NREF): the same at the mesh points t0 + k h."""
+
+    def window(self, j: int, n_intervals: int) -> "ReferenceWindow":
+        """Intervals j .. j + n_intervals - 1 (and their n_intervals + 1 mesh points)."""
+        return ReferenceWindow(self.points[j : j + n_intervals], self.mesh[j : j + n_intervals + 1])
 
 
 class CollocationProblem:
@@ -186,20 +249,29 @@ class CollocationProblem:
         f = casadi_dynamics(tissue)
 
         # ---- one interval, symbolic in SX; mapped over the K intervals below ----
+        self.nu = nu = d if options.control == "collocation" else 1  # control values per interval
         zk = ca.SX.sym("zk", 2)  # scaled state at the interval start
         zc = ca.SX.sym("zc", 2, d)  # scaled states at the collocation points
-        uk = ca.SX.sym("uk")  # force held on the interval [N]
+        uk = ca.SX.sym("uk", nu)  # control values of the interval [N]: one per point, or one held
         zn = ca.SX.sym("zn", 2)  # scaled state at the next mesh point
-        rk = ca.SX.sym("rk", 3, d)  # (x1r, x2r, u_r) at the collocation points
+        rk = ca.SX.sym("rk", NREF, d)  # (x1r, x2r, u_r, u_ff) at the collocation points
         Sv = ca.DM(S)
         pts = [zk] + [zc[:, j] for j in range(d)]
         coll, cost = [], 0
+        ff = options.feedforward
         for j in range(1, d + 1):
-            zp = sum(C[r, j] * pts[r] for r in range(d + 1))  # h x'(t_j) / S
-            xj = Sv * pts[j]
-            coll.append(h * f(xj, uk) / Sv - zp)
-            e1, e2, du = xj[0] - rk[0, j - 1], xj[1] - rk[1, j - 1], uk - rk[2, j - 1]
-            cost += c * h * B[j] * stage_cost(e1, e2, du, q1, q2, rho)
+            zp = sum(C[r, j] * pts[r] for r in range(d + 1))  # h z'(t_j)
+            xr, ur, uff = rk[0:2, j - 1], rk[2, j - 1], rk[3, j - 1]
+            uj = uk[j - 1 if nu == d else 0]
+            if ff:  # z = (x - x_r)/S, u = u_ff + delta; x_r' = f(x_r, u_ff) by Eq. 1
+                e = Sv * pts[j]
+                uj = uff + uj
+                rhs = f(xr + e, uj) - f(xr, uff)
+            else:  # z = x/S
+                e = Sv * pts[j] - xr
+                rhs = f(Sv * pts[j], uj)
+            coll.append(h * rhs / Sv - zp)
+            cost += c * h * B[j] * stage_cost(e[0], e[1], uj - ur, q1, q2, rho)
         cont = sum(D[r] * pts[r] for r in range(d + 1)) - zn
         interval = ca.Function(
             "interval", [zk, zc, uk, zn, rk], [ca.horzcat(*coll), cont, cost]
@@ -207,24 +279,27 @@ class CollocationProblem:
         mapped = interval.map(K)
 
         # ---- decision variables, stage by stage: w = [z_0, u_0, zc_0, z_1, u_1, zc_1, ..., z_K] ----
-        # (the layout of a multi-stage OCP: state z_k (2), "controls" (u_k, zc_k) (1 + 2d); fatrop's
+        # (the layout of a multi-stage OCP: state z_k (2), "controls" (u_k, zc_k) (nu + 2d); fatrop's
         # structure detection needs it, and it keeps the KKT matrix banded for every solver)
-        ns = 3 + 2 * d  # variables per stage
+        ns = 2 + nu + 2 * d  # variables per stage
         Zs = [ca.SX.sym(f"z{k}", 2) for k in range(K + 1)]
-        Us = [ca.SX.sym(f"u{k}") for k in range(K)]
+        Us = [ca.SX.sym(f"u{k}", nu) for k in range(K)]
         ZCs = [ca.SX.sym(f"zc{k}", 2, d) for k in range(K)]
         w = ca.vertcat(*[v for k in range(K) for v in (Zs[k], Us[k], ca.vec(ZCs[k]))], Zs[K])
         base = ns * np.arange(K)[:, None]
         self._iZ = np.vstack([base + np.arange(2), ns * K + np.arange(2)[None, :]])  # (K+1, 2)
-        self._iU = (base + 2).ravel()  # (K,)
-        self._iZC = base + 3 + np.arange(2 * d)  # (K, 2d): point-major (x1, x2) per point
+        self._iU = base + 2 + np.arange(nu)  # (K, nu)
+        self._iZC = base + 2 + nu + np.arange(2 * d)  # (K, 2d): point-major (x1, x2) per point
 
         # ---- parameters: initial state, terminal target/reference, terminal weights, reference ----
         P_x0 = ca.SX.sym("x0", 2)
         P_xf = ca.SX.sym("xf", 2)
         P_phi = ca.SX.sym("phi", 2)
-        P_ref = ca.SX.sym("ref", 3 * d, K)
-        p = ca.vertcat(P_x0, P_xf, P_phi, ca.vec(P_ref))
+        P_xr0 = ca.SX.sym("xr0", 2)  # x_r(t0)
+        P_xrK = ca.SX.sym("xrK", 2)  # x_r(t0 + K h)
+        P_ref = ca.SX.sym("ref", NREF * d, K)
+        p = ca.vertcat(P_x0, P_xf, P_phi, P_xr0, P_xrK, ca.vec(P_ref))
+        off0, offK = (P_xr0, P_xrK) if ff else (0, 0)  # x = S z + offset at the ends
         self.initial_state_parameters = slice(0, 2)
         """Where x0 (m, m/s) sits in the NLP's parameter vector p."""
 
@@ -232,24 +307,24 @@ class CollocationProblem:
         # continuity is written z_{k+1} - sum_r D_r z_kr ("gap closing" x_{k+1} - F(x_k, u_k), fatrop's form)
         coll_all, cont_all, cost_all = mapped(
             ca.horzcat(*Zs[:K]), ca.horzcat(*ZCs), ca.horzcat(*Us), ca.horzcat(*Zs[1:]),
-            ca.horzcat(*[ca.reshape(P_ref[:, k], 3, d) for k in range(K)]),
+            ca.horzcat(*[ca.reshape(P_ref[:, k], NREF, d) for k in range(K)]),
         )
         g_coll = ca.reshape(coll_all, 2 * d, K)  # column k: interval k's residuals, point-major
         g = []
         for k in range(K):
             g += [-cont_all[:, k], g_coll[:, k]]
             if k == 0:
-                g.append(Zs[0] - P_x0 / Sv)
+                g.append(Zs[0] - (P_x0 - off0) / Sv)
         gb = 2 + 2 * d  # constraints per stage (+ 2 initial-state rows in stage 0)
         off = gb * np.arange(K)[:, None] + 2 * (np.arange(K)[:, None] > 0)
         self._igk = off + np.arange(2)  # (K, 2) continuity rows
         self._igc = off + 2 + np.arange(2 * d)  # (K, 2d) collocation rows
         self._ig0 = np.arange(gb, gb + 2)  # initial-state rows
         if options.terminal == "fixed":
-            g.append(Zs[K] - P_xf / Sv)
+            g.append(Zs[K] - (P_xf - offK) / Sv)
 
         # ---- objective: J/rho by quadrature + Phi = phi1 (x1-x1f)^2 + phi2 (x2-x2f)^2 ----
-        eK = Sv * Zs[K] - P_xf
+        eK = Sv * Zs[K] + offK - P_xf
         phi = P_phi[0] * eK[0] ** 2 + P_phi[1] * eK[1] ** 2
         obj = ca.sum2(cost_all) + c * phi
 
@@ -258,9 +333,9 @@ class CollocationProblem:
         self.nw = int(w.numel())
         self.nlp = nlp
         """The NLP as CasADi SX expressions, {x, p, f, g} (for methods built on it, e.g. RTI)."""
-        self.stage_structure = _stage_structure(K, d, self.ng)
+        self.stage_structure = _stage_structure(K, d, nu, self.ng)
         """Stage sizes of the multi-stage layout: N, nx (N+1), nu (N), ng (N+1) in fatrop's terms."""
-        self.solver = _nlpsol(nlp, options, K, d, self.ng)
+        self.solver = _nlpsol(nlp, options, K, d, nu, self.ng)
         self._local = threading.local()
 
     def _buffers(self) -> "_SolverIO":
@@ -281,35 +356,34 @@ class CollocationProblem:
         k = np.arange(self.K)[:, None]
         return t0 + (k + self.tau[None, 1:]) * self.h
 
-    def reference_samples(self, reference: Reference, t0: float) -> np.ndarray:
-        """(K, d, 3): x1r, x2r, u_r at the collocation points; held at their t_final value beyond it."""
-        tc = np.minimum(self.collocation_times(t0), reference.spec.t_final)
-        x1r, x2r, _ = reference.evaluate(tc)
-        ur = reference.steady_input(tc)
-        return np.stack([x1r, x2r, ur], axis=-1)
+    def reference_samples(self, reference: Reference, t0: float) -> ReferenceWindow:
+        """The reference over the horizon from ``t0`` [s] (held at its t_final value beyond it)."""
+        return self.reference_table(reference, self.K, t0)
 
-    def reference_table(self, reference: Reference, n_mesh: int, offset: float = 0.0) -> np.ndarray:
-        """(n_mesh, d, 3): :meth:`reference_samples` of intervals 0..n_mesh-1 of the mesh from t = ``offset``.
+    def reference_table(self, reference: Reference, n_mesh: int, offset: float = 0.0) -> ReferenceWindow:
+        """The reference over intervals 0..n_mesh-1 of the mesh from t = ``offset``.
 
-        Rows j..j+K-1 are exactly ``reference_samples(reference, offset + j h)`` up to round-off in
-        the times (the same points, (j + i + tau) h against j h + (i + tau) h): a re-planning
-        controller samples the reference once per run (once per phase ``offset`` in [0, h) of
-        its re-plan times on the mesh) and slices it.
+        ``.window(j, K)`` is exactly ``reference_samples(reference, offset + j h)`` up to round-off
+        in the times ((j + i + tau) h against j h + (i + tau) h): a re-planning controller samples
+        the reference once per run (once per phase ``offset`` in [0, h) of its re-plan times on
+        the mesh) and slices it.
         """
-        tc = offset + (np.arange(n_mesh)[:, None] + self.tau[None, 1:]) * self.h
-        tc = np.minimum(tc, reference.spec.t_final)
-        x1r, x2r, _ = reference.evaluate(tc)
-        ur = reference.steady_input(tc)
-        return np.stack([x1r, x2r, ur], axis=-1)
+        k = np.arange(n_mesh + 1)
+        return ReferenceWindow(
+            _reference_at(reference, offset + (k[:-1, None] + self.tau[None, 1:]) * self.h),
+            _reference_at(reference, offset + k * self.h),
+        )
 
-    def initial_guess(self, ref_samples: np.ndarray) -> np.ndarray:
-        """Scaled w from the reference itself (x = x_r, u = u_r)."""
+    def initial_guess(self, ref: ReferenceWindow) -> np.ndarray:
+        """Scaled w from the reference itself: x = x_r and delta = 0 (the feedforward), or u = u_r."""
+        w = np.zeros(self.nw)
+        if self.options.feedforward:
+            return w  # e = 0, delta = 0: the feedforward, a feasible point of the NLP
         S = self.S
-        xr = ref_samples[..., :2] / S  # (K, d, 2)
-        Z = np.vstack([xr[:1, 0, :], xr[:, -1, :]])  # (K+1, 2), start at first colloc point value
-        ZC = xr.reshape(self.K, 2 * self.d)  # point-major (x1,x2) per point
-        U = ref_samples[:, :, 2].mean(axis=1)
-        w = np.empty(self.nw)
+        Z = ref.mesh[:, :2] / S  # (K+1, 2)
+        ZC = (ref.points[..., :2] / S).reshape(self.K, 2 * self.d)  # point-major (x1,x2) per point
+        ur = ref.points[:, :, 2]
+        U = ur if self.nu == self.d else ur.mean(axis=1, keepdims=True)
         w[self._iZ], w[self._iZC], w[self._iU] = Z, ZC, U
         return w
 
@@ -336,7 +410,7 @@ class CollocationProblem:
     def solve(
         self,
         x0,
-        ref_samples: np.ndarray,
+        ref: ReferenceWindow,
         *,
         t0: float = 0.0,
         x_final=(0.0, 0.0),
@@ -344,18 +418,19 @@ class CollocationProblem:
         input_limit: float | None = None,
         start: dict | None = None,
     ) -> CollocationSolution:
-        """Solve from state ``x0`` at ``t0`` with ``ref_samples`` (K, d, 3) of :meth:`reference_samples`.
+        """Solve from state ``x0`` at ``t0`` over the horizon ``ref`` of :meth:`reference_samples`.
 
         Args:
             x_final: x_f of Eq. 18 (``terminal="fixed"``) and the target of Phi, in (m, m/s).
             terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2 at the end.
-            input_limit: |u| <= input_limit [N], or None for an unconstrained input (Sec. IV-C).
+            input_limit: |u| <= input_limit [N] at the collocation points (u = u_ff + delta), or None
+                for an unconstrained input (Sec. IV-C).
             start: warm start (``x`` and optionally ``lam_g``, ``lam_x``), e.g. :meth:`shift`.
 
         Raises:
             SolverError: IPOPT did not report success; carries its ``return_status``.
         """
-        args = self.arguments(x0, ref_samples, x_final=x_final, terminal_weights=terminal_weights,
+        args = self.arguments(x0, ref, x_final=x_final, terminal_weights=terminal_weights,
                               input_limit=input_limit, start=start)
         io = self._buffers()
         for name, value in args.items():
@@ -373,12 +448,12 @@ class CollocationProblem:
         }
         if not st["success"]:
             raise SolverError(self.options.solver, stats["status"], f"after {stats['iterations']} iterations")
-        return self.solution(res["x"], res["lam_g"], res["lam_x"], float(res["f"][0]), ref_samples, t0, stats)
+        return self.solution(res["x"], res["lam_g"], res["lam_x"], float(res["f"][0]), ref, t0, stats)
 
     def arguments(
         self,
         x0,
-        ref_samples: np.ndarray,
+        ref: ReferenceWindow,
         *,
         x_final=(0.0, 0.0),
         terminal_weights=(0.0, 0.0),
@@ -387,22 +462,28 @@ class CollocationProblem:
     ) -> dict:
         """The NLP solver's inputs (p, lbx, ubx, lbg, ubg, x0, lam_x0, lam_g0) of :meth:`solve`'s problem."""
         K, d = self.K, self.d
-        ref = np.asarray(ref_samples, dtype=float)
-        if ref.shape != (K, d, 3):
-            raise ConfigError("ref_samples", ref.shape, f"allowed: shape {(K, d, 3)}")
-        # parameter layout: column k of P_ref is (x1r, x2r, ur) per point, point-major
-        p_ref = ref.reshape(K, 3 * d)  # row k = column k
+        pts, mesh = (np.asarray(a, dtype=float) for a in ref)
+        if pts.shape != (K, d, NREF) or mesh.shape != (K + 1, NREF):
+            raise ConfigError("ref", (pts.shape, mesh.shape), f"allowed: shapes {(K, d, NREF)}, {(K + 1, NREF)}")
+        ff = self.options.feedforward
+        # parameter layout: column k of P_ref is (x1r, x2r, ur, uff) per point, point-major
+        p_ref = pts.reshape(K, NREF * d)  # row k = column k
+        uff = pts[:, :, 3] if ff else np.zeros((K, d))
         p = np.concatenate([np.asarray(x0, float), np.asarray(x_final, float),
-                            np.asarray(terminal_weights, float), p_ref.ravel()])
+                            np.asarray(terminal_weights, float), mesh[0, :2], mesh[K, :2], p_ref.ravel()])
         lbx = -np.inf * np.ones(self.nw)
         ubx = np.inf * np.ones(self.nw)
         if input_limit is not None:
             require_positive("input_limit", input_limit)
-            lbx[self._iU] = -input_limit
-            ubx[self._iU] = input_limit
+            # on the force u_ff + delta at every collocation point (a held delta: at all of them)
+            lo, hi = -input_limit - uff, input_limit - uff
+            if self.nu == d:
+                lbx[self._iU], ubx[self._iU] = lo, hi
+            else:
+                lbx[self._iU], ubx[self._iU] = lo.max(axis=1, keepdims=True), hi.min(axis=1, keepdims=True)
         args = {"p": p, "lbg": 0.0, "ubg": 0.0, "lbx": lbx, "ubx": ubx, "lam_x0": 0.0, "lam_g0": 0.0}
         if start is None:
-            args["x0"] = self.initial_guess(ref)
+            args["x0"] = self.initial_guess(ReferenceWindow(pts, mesh))
         else:
             args["x0"] = start["x"]
             if "lam_g" in start:
@@ -411,18 +492,20 @@ class CollocationProblem:
                 args["lam_x0"] = start["lam_x"]
         return args
 
-    def solution(self, x, lam_g, lam_x, f: float, ref_samples: np.ndarray, t0: float,
+    def solution(self, x, lam_g, lam_x, f: float, ref: ReferenceWindow, t0: float,
                  stats: dict) -> CollocationSolution:
         """The :class:`CollocationSolution` of the NLP's primal-dual point (x, lam_g, lam_x), objective ``f`` (scaled)."""
         K, d = self.K, self.d
-        ref = np.asarray(ref_samples, dtype=float)
+        pts, mesh = (np.asarray(a, dtype=float) for a in ref)
+        ff = self.options.feedforward
+        uff = pts[:, :, 3] if ff else np.zeros((K, d))
         x = np.asarray(x, float).ravel()
         lam_g = np.asarray(lam_g, float).ravel()
         lam_x = np.asarray(lam_x, float).ravel()
         S = self.S
-        Z = x[self._iZ] * S
-        ZC = x[self._iZC].reshape(K, d, 2) * S
-        U = x[self._iU]
+        Z = x[self._iZ] * S + (mesh[:, :2] if ff else 0.0)
+        ZC = x[self._iZC].reshape(K, d, 2) * S + (pts[:, :, :2] if ff else 0.0)
+        U = x[self._iU]  # (K, nu)
         mu = lam_g[self._igc].reshape(K, d, 2)
         costate = mu / (S * self.obj_scale * self.B[1:, None])
         stats = {**stats, "objective_scaled": float(f)}
@@ -431,25 +514,28 @@ class CollocationProblem:
             x_mesh=Z,
             t_colloc=self.collocation_times(t0),
             x_colloc=ZC,
-            u=U,
-            u_ref_colloc=ref[:, :, 2].copy(),
+            u=uff + U,
+            control=U,
+            u_ref_colloc=pts[:, :, 2].copy(),
+            u_ff_colloc=uff.copy(),
             costate=costate,
             objective=float(f) / self.obj_scale,
             weights=self.B[1:].copy(),
             stats=stats,
+            control_kind=self.options.control,
             raw={"x": x, "lam_g": lam_g, "lam_x": lam_x},
         )
 
 
-def _stage_structure(K: int, d: int, ng: int) -> dict:
-    """Stage sizes of :class:`CollocationProblem`'s layout: state z_k (2), "control" (u_k, zc_k) (1 + 2d),
+def _stage_structure(K: int, d: int, nu: int, ng: int) -> dict:
+    """Stage sizes of :class:`CollocationProblem`'s layout: state z_k (2), "control" (u_k, zc_k) (nu + 2d),
     path rows coll_k (+ the initial state in stage 0, + the terminal rows in stage K)."""
     ng_end = ng - (K * (2 + 2 * d) + 2)
-    return {"N": K, "nx": [2] * (K + 1), "nu": [1 + 2 * d] * K + [0],
+    return {"N": K, "nx": [2] * (K + 1), "nu": [nu + 2 * d] * K + [0],
             "ng": [2 * d + 2] + [2 * d] * (K - 1) + [ng_end]}
 
 
-def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
+def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, ng: int):
     """The CasADi solver of ``nlp`` for ``options.solver`` (stage layout of :class:`CollocationProblem`)."""
     tol, max_iter = options.tol, options.max_iter
     if options.solver == "ipopt":
@@ -463,7 +549,7 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, ng: int):
         fatrop = {"print_level": 0, "tolerance": tol, "max_iter": max_iter}
         if options.warm_start:
             fatrop.update({"mu_init": 1e-6})
-        opts = {"structure_detection": "manual", **_stage_structure(K, d, ng), "equality": [True] * ng,
+        opts = {"structure_detection": "manual", **_stage_structure(K, d, nu, ng), "equality": [True] * ng,
                 "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False}
         return ca.nlpsol("colloc", "fatrop", nlp, opts)
     opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter,
@@ -508,6 +594,50 @@ def _shift_rows(a: np.ndarray, n: int) -> np.ndarray:
         return a.copy()
     n = min(n, a.shape[0] - 1)
     return np.concatenate([a[n:], np.repeat(a[-1:], n, axis=0)], axis=0)
+
+
+def _reference_at(reference: Reference, t: np.ndarray) -> np.ndarray:
+    """(..., 4): x1r, x2r, u_r, u_ff at times ``t`` [s], held at their t_final value beyond it."""
+    tc = np.minimum(t, reference.spec.t_final)
+    x1r, x2r, _ = reference.evaluate(tc)
+    return np.stack([x1r, x2r, reference.steady_input(tc), feedforward_force(reference, tc)], axis=-1)
+
+
+def sample_matrix(options: TranscriptionOptions, per: int) -> np.ndarray:
+    """(per, nu): weights of one interval's control values at the midpoints of its ``per`` samples.
+
+    ``"collocation"``: the Lagrange basis of degree d - 1 through the collocation points tau_j,
+    evaluated at tau = (s + 1/2) / per, s = 0..per-1 (the force held over a sample is the
+    interpolant's mean over it to O(dt^2), as the feedforward's midpoint rule); ``"hold"``: ones.
+    """
+    return _sample_matrix(options.control, options.degree, options.scheme, int(per))
+
+
+@functools.lru_cache(maxsize=32)
+def _sample_matrix(control: str, degree: int, scheme: str, per: int) -> np.ndarray:
+    if control == "hold":
+        return np.ones((per, 1))
+    tau = np.asarray(ca.collocation_points(degree, scheme), float)
+    ts = (np.arange(per) + 0.5) / per
+    M = np.ones((per, tau.size))
+    for j in range(tau.size):
+        for r in range(tau.size):
+            if r != j:
+                M[:, j] *= (ts - tau[r]) / (tau[j] - tau[r])
+    return M
+
+
+def sample_plan(options: TranscriptionOptions, control: np.ndarray, per: int) -> np.ndarray:
+    """(K per,): the control values (K, nu) of a solution as one value per sample period."""
+    return (np.asarray(control, float) @ sample_matrix(options, per).T).ravel()
+
+
+def feedforward_samples(options: TranscriptionOptions, reference: Reference, n: int, sample_period: float) -> np.ndarray:
+    """(n,) u_ff of Eq. 1 at the sample midpoints (the feedforward controller's table; held at its
+    t_final value beyond it), or zeros without ``feedforward``: the plan is this plus :func:`sample_plan`."""
+    if not options.feedforward:
+        return np.zeros(n)
+    return feedforward_force(reference, np.minimum(sample_times(n, sample_period), reference.spec.t_final))
 
 
 _PROBLEMS: dict = {}

@@ -5,16 +5,25 @@ period; the paper comparison runs the full 20 s at 0.1 ms (a few seconds: each M
 solve of the paper's 1 s horizon takes a few ms). The fast solver (fatrop, the default)
 is checked against cold IPOPT solves of the very same problems; speed figures are in
 ``graspsim bench`` only.
+
+MPC's plans are a correction held per interval on top of the feedforward (its default);
+where a test compares MPC with OLOPT's problem itself it plans one correction per
+collocation point, as OLOPT does (``control="collocation"``), so that only the horizon differs.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from graspsim.controllers import make
 from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions
 from graspsim.errors import ConfigError, SolverError
+from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
@@ -37,10 +46,12 @@ def test_full_horizon_mpc_is_the_open_loop(short, open_loop):
     """t_p = t_a = t_f: one solve over the whole run is the open-loop problem of Eq. 12-18.
 
     With a stiff terminal cost Phi = w |x(t_f)|^2 (w = 1e8) the penalty enforces Eq. 18
-    to O(1/w): J and u then equal OLOPT's to solver tolerance (measured 2e-12 relative
-    in J, 7e-11 N in u; allowed 1e-9 and 1e-8 N).
+    to O(1/w): J and u then equal OLOPT's to solver tolerance (measured 1.9e-12 relative
+    in J, 7.6e-11 N in u; allowed 1e-9 and 1e-8 N). Solved by IPOPT, OLOPT's solver: the
+    1e8 penalty leaves the KKT system too ill-conditioned for fatrop (500 iterations).
     """
-    c = make("mpc", prediction_horizon=3.0, applied_horizon=3.0, terminal_weights=(1e8, 1e8))
+    c = make("mpc", prediction_horizon=3.0, applied_horizon=3.0, terminal_weights=(1e8, 1e8),
+             control="collocation", solver="ipopt")
     r = run(c, short)
     assert c.info()["n_solves"] == 1
     assert abs(r.cost.total - open_loop.cost.total) / open_loop.cost.total < 1e-9
@@ -52,8 +63,8 @@ def test_free_end_effect_decays_with_the_slow_optimal_pole(short, open_loop):
 
     The optimal loop's linearisation at rest has a slow pole (LQR on Eq. 3 at p = 0:
     -1.14/s, near -sqrt(q1/q2) = -1/s, and a fast one at -341/s), so the difference in u
-    falls like exp(-1.14 (t_f - t)) from 6.5e-3 N at t_f. The free end is a relaxation:
-    its NLP objective is the lower one; J differs by 7.6e-5 relative (allowed 2e-4).
+    falls like exp(-1.14 (t_f - t)) from 8.7e-3 N at t_f. The free end is a relaxation:
+    its NLP objective is the lower one; J differs by 9.2e-5 relative (allowed 2e-4).
     """
     import scipy.linalg as sla
 
@@ -63,7 +74,7 @@ def test_free_end_effect_decays_with_the_slow_optimal_pole(short, open_loop):
     rho = short.weights.rho(short.tissue)
     P = sla.solve_continuous_are(A, B, np.eye(2), np.array([[rho]]))
     slow = -max(np.linalg.eigvals(A - B @ (B.T @ P) / rho).real)
-    c = make("mpc", prediction_horizon=3.0, applied_horizon=3.0)
+    c = make("mpc", prediction_horizon=3.0, applied_horizon=3.0, control="collocation")
     r = run(c, short)
     assert c.solves[0]["objective"] <= open_loop.controller_info["solver"]["objective"]
     assert abs(r.cost.total - open_loop.cost.total) / open_loop.cost.total < 2e-4
@@ -108,7 +119,8 @@ def test_plain_and_compiled_paths_equal(estimator):
 
 
 def test_input_limit(short):
-    """With |u| <= 24 N (below the 25 N hold force) every planned force obeys the bound."""
+    """With |u| <= 24 N (below the 25 N hold force) every applied force obeys the bound
+    (the plans bound u_ff + delta at the collocation points; the table is clipped at each sample)."""
     r = run(make("mpc", input_limit=24.0), short)
     assert r.u_cmd.max() <= 24.0 + 1e-6
     assert r.u_cmd.max() > 23.9
@@ -125,8 +137,11 @@ def test_solves_are_recorded_and_warm_started(short):
 
 
 def test_not_converged_raises_solver_error(short):
+    """A solve stopped at its iteration limit raises. From the feedforward start (delta = 0) fatrop
+    solves an unconstrained plan within the 2 iterates that max_iter = 1 allows; with an active
+    bound it needs 5-16, so the limit bites."""
     with pytest.raises(SolverError) as exc:
-        run(make("mpc", max_iter=1), short)
+        run(make("mpc", max_iter=1, input_limit=24.0), short)
     assert "Maximum_Iterations_Exceeded" in exc.value.status
 
 
@@ -146,19 +161,57 @@ def test_options_are_validated():
 def test_paper_noise_free_open_loop_beats_mpc():
     """Sec. V-A, paper preset (0.1 ms, ODE, 20 s): OLOPT <= MPC (paper: 6.931e-7 <= 7.333e-7).
 
-    OLOPT minimises J over all held-force sequences on the same mesh with the same
-    end state; MPC's plans are feasible for that problem, so OLOPT's J can only be lower.
+    OLOPT minimises J over all plans on the same mesh (a correction per collocation point,
+    a richer family than MPC's held one) that end at rest; MPC's stitched plan ends at rest
+    to within exp(-1.14 * 10 s) of the free end's effect (the reference rests from 10 s), so
+    OLOPT's J can only be lower. Measured: OLOPT 5.985e-7, MPC 6.139e-7 (+2.6 %), feedforward
+    6.185e-7.
     """
     sc = Scenario()
     J_ol = run(make("olopt"), sc).cost.total
+    J_ff = run(make("feedforward"), sc).cost.total
     c = make("mpc")
     J_mpc = run(c, sc).cost.total
-    print(f"\nnoise-free paper preset: OLOPT J = {J_ol:.4e}, MPC J = {J_mpc:.4e}, "
-          f"MPC/OLOPT = {J_mpc / J_ol:.4f} (paper 7.333e-7 / 6.931e-7 = {7.333 / 6.931:.4f})")
+    gap = f"MPC - OLOPT = {J_mpc - J_ol:.4e} ({J_mpc / J_ol - 1:+.3%}; paper {7.333 / 6.931 - 1:+.3%})"
+    print(f"\nnoise-free paper preset: OLOPT J = {J_ol:.4e}, MPC J = {J_mpc:.4e}, feedforward J = {J_ff:.4e}; {gap}")
     assert c.info()["n_solves"] == 20
-    assert J_ol <= J_mpc
+    assert J_ol <= J_mpc, gap
+    assert J_ol <= J_ff
     # within the paper's own ratio band: MPC is "slightly worse" (paper: +5.8 %)
-    assert J_mpc / J_ol < 1.2
+    assert J_mpc / J_ol < 1.2, gap
+
+
+def _grasp(mass, damping, alpha, beta, up, hold, rest):
+    """Tissue (m, d, alpha, beta) and ramps of ``up`` s around a hold of ``hold`` s, corners a
+    third of a ramp, t_f on the 10-ms mesh."""
+    t_final = round(math.ceil((2 * up + hold + rest) / 0.01 - 1e-9) * 0.01, 2)
+    spec = ReferenceSpec(hold_start=up, hold_end=up + hold, ramp_down_end=2 * up + hold,
+                         corner_width=up / 3, t_final=t_final)
+    return Scenario(tissue=TissueParams(mass=mass, damping=damping, alpha=alpha, beta=beta), reference_spec=spec)
+
+
+@settings(max_examples=3, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(st.builds(_grasp, mass=st.floats(0.5, 4.0), damping=st.floats(0.1, 2.0), alpha=st.floats(10.0, 80.0),
+                 beta=st.floats(8.0, 30.0), up=st.floats(0.3, 1.0), hold=st.floats(0.2, 1.5),
+                 rest=st.floats(0.3, 1.0)))
+def test_noise_free_mpc_costs_no_less_than_the_optimum(sc):
+    """Noise-free, MPC (t_p = t_a = 1 s) is no better than the optimum over the whole run.
+
+    MPC's stitched plan is one plan of the run: it cannot beat the free-end optimum over
+    [0, t_f] (one MPC solve with t_p = t_a = t_f), which is OLOPT's problem without Eq. 18
+    (a relaxation: measured up to 1.4e-3 below OLOPT's J when the rest after the ramps is
+    short). Allowed: 1e-5 of J, the difference between the runner's O(dt) rectangle-rule bias
+    (1e-4 of J) on two near-optimal plans (measured <= 7e-7). The gap to OLOPT is reported
+    (measured over 14 random grasps: J_mpc / J_olopt = 1.0001-1.044, never below 1).
+    """
+    t_f = sc.reference_spec.t_final
+    J_ol = run(make("olopt"), sc).cost.total
+    J_free = run(make("mpc", prediction_horizon=t_f, applied_horizon=t_f, control="collocation"), sc).cost.total
+    J_mpc = run(make("mpc"), sc).cost.total
+    gap = (f"J_mpc = {J_mpc:.6e}, J_olopt = {J_ol:.6e} (MPC/OLOPT = {J_mpc / J_ol:.6f}), "
+           f"free-end optimum {J_free:.6e} (/OLOPT = {J_free / J_ol:.7f}) on {sc}")
+    assert J_mpc >= J_free * (1 - 1e-5), gap
+    assert J_free <= J_ol * (1 + 1e-5), gap
 
 
 @pytest.fixture(scope="module")
@@ -191,9 +244,10 @@ def test_fast_solver_equals_cold_ipopt(noisy_mpc):
         assert np.max(np.abs(c.plans[i] - ref.u)) <= 1e-6 * np.max(np.abs(ref.u))
 
 
+@pytest.mark.parametrize("control", ["hold", "collocation"])
 @pytest.mark.parametrize("solver", ["fatrop", "sqp"])
 @pytest.mark.parametrize("terminal", ["free", "fixed"])
-def test_every_solver_equals_ipopt_on_the_shared_transcription(solver, terminal):
+def test_every_solver_equals_ipopt_on_the_shared_transcription(solver, terminal, control):
     """The one collocation builder solved by fatrop / sqpmethod gives IPOPT's optimum (1e-6 relative).
 
     Fixed end (OLOPT's Eq. 18) and floating end, with a terminal cost and an input bound active
@@ -203,11 +257,11 @@ def test_every_solver_equals_ipopt_on_the_shared_transcription(solver, terminal)
     active bound).
     """
     sc = Scenario(reference_spec=SHORT)
-    opts = {"control_interval": 0.01, "terminal": terminal}
+    opts = {"control_interval": 0.01, "terminal": terminal, "control": control}
     ip = CollocationProblem(sc.tissue, sc.weights, 100, TranscriptionOptions(**opts))
     fast = CollocationProblem(sc.tissue, sc.weights, 100, TranscriptionOptions(**opts, solver=solver))
     ref = ip.reference_samples(sc.reference, 0.4)
-    kw = dict(t0=0.4, x_final=(float(ref[-1, -1, 0]), 0.0), terminal_weights=(1e3, 10.0), input_limit=24.0)
+    kw = dict(t0=0.4, x_final=(float(ref.points[-1, -1, 0]), 0.0), terminal_weights=(1e3, 10.0), input_limit=24.0)
     a = ip.solve((0.004, 0.01), ref, **kw)
     b = fast.solve((0.004, 0.01), ref, **kw)
     assert b.stats["status"] == "Solve_Succeeded"
