@@ -86,7 +86,6 @@ import functools
 import threading
 import time as _time
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -210,17 +209,34 @@ class CollocationSolution:
     """Scaled x, lam_g, lam_x of the NLP (for warm starts)."""
 
 
-class ReferenceWindow(NamedTuple):
-    """The reference over a horizon of K intervals, as the NLP's parameters take it."""
+@dataclass(frozen=True)
+class ReferenceWindow:
+    """The reference over a horizon of K intervals, as the NLP's parameters take it.
+
+    ``window[j:k]`` (or ``window.window(j, k - j)``) is intervals j..k-1 with their k - j + 1
+    mesh points; ``points, mesh = window`` unpacks it.
+    """
 
     points: np.ndarray
     """(K, d, NREF): x1r [m], x2r [m/s], u_r [N], u_ff [N] at the collocation points."""
     mesh: np.ndarray
     """(K+1, NREF): the same at the mesh points t0 + k h."""
 
+    def __iter__(self):
+        return iter((self.points, self.mesh))
+
+    def __len__(self) -> int:
+        return self.points.shape[0]
+
+    def __getitem__(self, s: slice) -> "ReferenceWindow":
+        if not isinstance(s, slice) or s.step not in (None, 1):
+            raise TypeError("a ReferenceWindow is sliced by intervals, window[j:k]")
+        j, k, _ = s.indices(len(self))
+        return ReferenceWindow(self.points[j:k], self.mesh[j : max(j, k) + 1])
+
     def window(self, j: int, n_intervals: int) -> "ReferenceWindow":
         """Intervals j .. j + n_intervals - 1 (and their n_intervals + 1 mesh points)."""
-        return ReferenceWindow(self.points[j : j + n_intervals], self.mesh[j : j + n_intervals + 1])
+        return self[j : j + n_intervals]
 
 
 class CollocationProblem:

@@ -165,7 +165,9 @@ def test_replans_inside_an_interval_read_the_reference_at_their_own_time():
     assert c.info()["n_solves"] == 1500
     for rec in c.solves[:7] + c.solves[500:505]:
         want = c._problem.reference_samples(sc.reference, rec["t"])
-        np.testing.assert_allclose(c._ref_window(rec["k"]), want, rtol=0, atol=1e-12)
+        got = c._ref_window(rec["k"])
+        np.testing.assert_allclose(got.points, want.points, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.mesh, want.mesh, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("noise", CONDITIONS)
