@@ -23,7 +23,7 @@ class ConfigError(GraspsimError, ValueError):
 class SimulationDiverged(GraspsimError, RuntimeError):
     """A closed-loop run left the physical range (non-finite or runaway state)."""
 
-    def __init__(self, time: float, state: tuple[float, float], reason: str) -> None:
+    def __init__(self, time: float, state: tuple[float, ...], reason: str) -> None:
         self.time = time
         self.state = state
         self.reason = reason

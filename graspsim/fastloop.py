@@ -1,8 +1,10 @@
 """The closed loop compiled: measurement, law, actuator and plant at every sample without Python.
 
 One loop body (:func:`_make_segment`) is compiled once per plant: for the ODE
-with :func:`graspsim.plants.ode.ode_sample_step`, for MuJoCo with
-:func:`graspsim.plants.native.mujoco_sample_step`. Both call the same law
+with :func:`graspsim.plants.ode.ode_sample_step` (the paper's 2-state plant) or the
+n-state step of a tissue model (:func:`graspsim.plants.ode.tissue_sample_step`), for
+MuJoCo with :func:`graspsim.plants.native.mujoco_sample_step` (any tissue: its
+internal states ride in ``d.act``). The state ``x`` is (x1, x2, z_1..z_n). Both call the same law
 functions as the plain loop of :mod:`graspsim.runner` (:mod:`graspsim.controllers.laws`),
 so the two paths compute the same numbers; ``tests/test_runner.py`` checks it.
 The loops release the GIL (``nogil``), so runs in threads run in parallel.
@@ -42,9 +44,11 @@ def _make_segment(sample_step):
             if not np.isfinite(u):
                 return k
             uas[k] = sample_step(plant, u + w[k], x)
-            xs[k + 1, 0] = x[0]
-            xs[k + 1, 1] = x[1]
-            if not (np.isfinite(x[0]) and np.isfinite(x[1])) or abs(x[0]) > runaway:
+            finite = True
+            for j in range(x.shape[0]):  # (x1, x2, the tissue's internal states)
+                xs[k + 1, j] = x[j]
+                finite = finite and np.isfinite(x[j])
+            if not finite or abs(x[0]) > runaway:
                 return k + 1
         return OK
 
@@ -68,10 +72,41 @@ def mujoco_segment():
 _mujoco_segment = None
 
 
-def segment_for(kind: str):
-    """The compiled loop for a plant's sample step (:meth:`PlantBackend.compiled_step`)."""
+_tissue_segments: dict = {}
+
+
+def tissue_segment(kernel, key: str):
+    """The compiled loop on the n-state ODE plant whose sample step is ``kernel``, one per step.
+
+    ``key`` names the step's code identically in every process: numba keys a cached closure
+    by a pickle of its cells, which differs between processes for the models' compiled
+    closures (every process compiled the QLV loop again, 2 min); the key replaces that hash.
+    """
+    if kernel not in _tissue_segments:
+        import hashlib
+
+        disp = njit(cache=True, nogil=True)(_make_segment(kernel))
+        cache = getattr(disp, "_cache", None)
+        if cache is not None and hasattr(cache, "_index_key"):
+            code = hashlib.sha256(disp.py_func.__code__.co_code).hexdigest()
+
+            def _index_key(sig, codegen):
+                return (sig, codegen.magic_tuple(), (code, key))
+
+            cache._index_key = _index_key
+        _tissue_segments[kernel] = disp
+    return _tissue_segments[kernel]
+
+
+def segment_for(kind: str, plant=None):
+    """The compiled loop for a plant's sample step (:meth:`PlantBackend.compiled_step`).
+
+    ``"ode-tissue"`` needs the ``plant`` itself: its ``kernel`` is the model's sample step.
+    """
     if kind == "ode":
         return ode_segment
+    if kind == "ode-tissue":
+        return tissue_segment(plant.kernel, plant.kernel_key)
     if kind == "mujoco":
         return mujoco_segment()
-    raise ValueError(f"unknown compiled plant step {kind!r}; allowed: 'ode', 'mujoco'")
+    raise ValueError(f"unknown compiled plant step {kind!r}; allowed: 'ode', 'ode-tissue', 'mujoco'")

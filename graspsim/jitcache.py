@@ -44,7 +44,7 @@ def _source_dirs() -> tuple[Path, ...]:
     import importlib.util
 
     ctrl = Path(importlib.util.find_spec("graspsim.controllers").origin).resolve().parent
-    return (_PACKAGE, _PACKAGE / "plants", ctrl)
+    return (_PACKAGE, _PACKAGE / "plants", _PACKAGE / "tissues", ctrl)
 
 
 def _compiled_sources() -> list[Path]:

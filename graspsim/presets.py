@@ -49,6 +49,9 @@ from graspsim.errors import ConfigError, require_choice, require_positive
 from graspsim.noise import NoiseSpec, validate_seed
 from graspsim.params import CostWeights, TissueParams
 from graspsim.reference import Reference, ReferenceSpec, sampled_reference
+from graspsim import tissues
+from graspsim.tissues.base import TissueRecord
+from graspsim.tissues.exponential import ExponentialParams
 
 COST_STATES = ("measured", "true")
 COST_CONTROLS = ("applied", "commanded")
@@ -114,6 +117,10 @@ class Scenario:
     seed: int = 0
     model: TissueParams | None = None
     """The controllers' model of the tissue (their belief); None: the plant's ``tissue``."""
+    plant_tissue: TissueRecord | None = None
+    """The plant's tissue law (a :mod:`graspsim.tissues` record); None: the exponential law of
+    ``tissue``'s alpha and beta (Eq. 1), the paper's 2-state plant. Only the plant reads it:
+    the controllers get the scenario without it (:meth:`for_controllers`)."""
 
     def __post_init__(self) -> None:
         validate_seed(self.seed)
@@ -122,6 +129,41 @@ class Scenario:
                 raise ConfigError("model", self.model, "allowed: a TissueParams (the exponential model) or None")
             if self.model.peak_force != self.tissue.peak_force:  # the actuator limit is the task's
                 object.__setattr__(self, "model", replace(self.model, peak_force=self.tissue.peak_force))
+        self._check_plant_tissue()
+
+    def _check_plant_tissue(self) -> None:
+        rec = self.plant_tissue
+        if rec is None:
+            return
+        if not isinstance(rec, TissueRecord):
+            raise ConfigError("plant_tissue", rec, "allowed: a graspsim.tissues record or None")
+        # alpha and beta, where the model has them, are the scenario's (--alpha, --beta, [tissue]):
+        # one number for the reference, the noise scales and the plant
+        for name in ("alpha", "beta"):
+            if hasattr(rec, name) and getattr(rec, name) != getattr(self.tissue, name):
+                raise ConfigError(
+                    f"tissue.{rec.model}.{name}",
+                    getattr(rec, name),
+                    f"allowed: the scenario's {name} ({getattr(self.tissue, name):g}; set it by --{name})",
+                )
+        if rec.model == tissues.DEFAULT:
+            object.__setattr__(self, "plant_tissue", None)  # the paper's plant, its 2-state fast path
+
+    @property
+    def plant_record(self) -> TissueRecord:
+        """The plant's tissue record: ``plant_tissue``, or the exponential law of ``tissue``."""
+        if self.plant_tissue is None:
+            return ExponentialParams.from_tissue(self.tissue)
+        return self.plant_tissue
+
+    @property
+    def n_states(self) -> int:
+        """Plant state dimension 2 + n_internal: (x1, x2, the tissue's internal states)."""
+        return 2 + self.plant_record.n_internal
+
+    def for_controllers(self) -> "Scenario":
+        """This scenario without the plant's tissue record: what a controller is given."""
+        return self if self.plant_tissue is None else replace(self, plant_tissue=None)
 
     @property
     def belief(self) -> TissueParams:
@@ -130,8 +172,8 @@ class Scenario:
 
     @property
     def mismatched(self) -> bool:
-        """Whether the controllers' model differs from the plant's tissue."""
-        return self.belief != self.tissue
+        """Whether the controllers' model differs from the plant's tissue (another law, or other values)."""
+        return self.plant_tissue is not None or self.belief != self.tissue
 
     @property
     def task_weights(self) -> CostWeights:
@@ -177,6 +219,7 @@ class Scenario:
 
     def as_dict(self) -> dict:
         d = asdict(self)
+        d["plant_tissue"] = self.plant_record.to_dict()
         d["conventions"]["physics_step"] = self.conventions.step
         d["weights"]["control"] = self.weights.rho(self.tissue)
         d["model"] = asdict(self.belief)  # the belief, resolved: equal to "tissue" without a model

@@ -41,7 +41,8 @@ class Rollout:
     t: np.ndarray
     """Sample times t_k = k dt in [s], (N+1,)."""
     x: np.ndarray
-    """True state (x1 [m], x2 [m/s]) at each sample time, (N+1, 2)."""
+    """True state (x1 [m], x2 [m/s], the tissue's internal states z_1..z_n) at each sample
+    time, (N+1, 2 + n); n = 0 for the paper's exponential tissue."""
     x_ref: np.ndarray
     """Reference (x1r, x2r) at each sample time, (N+1, 2)."""
     y: np.ndarray
@@ -110,8 +111,8 @@ def run(
     plant = make_plant(backend, scenario, **(plant_options or {})) if own_plant else backend
     try:
         plant.reset((0.0, 0.0))
-        controller.reset(scenario)
-        xs = np.zeros((n + 1, 2))
+        controller.reset(scenario.for_controllers())  # the belief, never the plant's tissue record
+        xs = np.zeros((n + 1, scenario.n_states))
         ys = np.zeros((n, 2))
         us = np.zeros(n)
         uas = np.zeros(n)
@@ -123,7 +124,7 @@ def run(
         status = loop(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, ys, us, uas)
         if status != OK:
             k = status
-            state = (float(xs[min(k, n), 0]), float(xs[min(k, n), 1]))
+            state = tuple(float(v) for v in xs[min(k, n)])
             if not np.isfinite(us[min(k, n - 1)]):
                 reason = f"the controller commanded a non-finite force ({us[min(k, n - 1)]})"
             else:
@@ -201,7 +202,7 @@ def _run_plain(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, 
 def _run_fast(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, ys, us, uas):
     n = us.shape[0]
     kind, plant_tuple, x = plant.compiled_step()
-    segment = segment_for(kind)
+    segment = segment_for(kind, plant)
     k = 0
     while k < n:
         y = _measure(x, noise, k, measure_velocity)

@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from dataclasses import fields, replace
 from pathlib import Path
 
+from graspsim import tissues as tissue_models
 from graspsim.errors import ConfigError
 from graspsim.footprint import check_run_fits
 from graspsim.noise import NoiseSpec
@@ -64,8 +65,14 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     """--preset, --config, tissue and reference overrides, conventions."""
     g = p.add_argument_group("scenario (defaults: the paper's)")
     g.add_argument("--preset", default="paper", help=f"conventions preset: {', '.join(PRESETS)} (default paper)")
-    g.add_argument("--config", type=Path, help="TOML file with [tissue], [model.tissue], [reference], [conventions], "
-                   "[weights] tables")
+    g.add_argument("--config", type=Path, help="TOML file with [tissue], [plant.tissue], [model.tissue], [reference], "
+                   "[conventions], [weights] tables")
+    g.add_argument("--tissue", dest="plant_tissue", metavar="NAME",
+                   help="the plant's tissue model: " + ", ".join(tissue_models.names()) + " (default exponential; "
+                        "its alpha and beta are --alpha and --beta)")
+    g.add_argument("--tissue-param", dest="plant_tissue_params", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of the plant's tissue model, repeatable: k=400, c=2, n=1.5, lam=0.3, "
+                        "g=0.3,0.2, tau=0.5,5 (lists comma-separated)")
     for f in fields(TissueParams):
         g.add_argument(f"--{f.name.replace('_', '-')}", dest=f"tissue:{f.name}", type=number,
                        help=f"tissue {f.name} (default {f.default})")
@@ -163,10 +170,10 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         known = {"tissue": TissueParams, "reference": ReferenceSpec, "conventions": type(conv), "weights": CostWeights}
         model_kw.update(_model_table(data))
         for table, value in data.items():
-            if table in (CONTROLLER_TABLE, MODEL_TABLE):
-                continue  # read by controller_tables() and _model_table()
+            if table in (CONTROLLER_TABLE, MODEL_TABLE, PLANT_TABLE):
+                continue  # read by controller_tables(), _model_table() and plant_tissue_from()
             if table not in known or not isinstance(value, dict):
-                raise ConfigError("--config", table, "allowed tables: " + ", ".join([*known, "model.tissue", CONTROLLER_TABLE]))
+                raise ConfigError("--config", table, "allowed tables: " + ", ".join([*known, "plant.tissue", "model.tissue", CONTROLLER_TABLE]))
             names = {f.name for f in fields(known[table])}
             for key in value:
                 if key not in names:
@@ -187,6 +194,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     scenario = Scenario(
         tissue=truth,
         model=model_from(truth, model_kw),
+        plant_tissue=plant_tissue_from(args, truth),
         weights=CostWeights(**weight_kw),
         reference_spec=ReferenceSpec(**ref_kw),
         conventions=replace(conv, **conv_kw),
@@ -195,6 +203,59 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     )
     check_run_fits(scenario)  # refused before any work, with the size the run would need
     return scenario
+
+
+PLANT_TABLE = "plant"
+"""The ``--config`` table of the plant: ``[plant.tissue]`` with ``model = NAME`` and its parameters."""
+
+
+def _tissue_value(item: str, text: str):
+    """A ``--tissue-param`` value: a number, or comma-separated numbers (a list)."""
+    parts = [t.strip() for t in text.split(",")]
+    try:
+        values = [float(t) for t in parts]
+    except ValueError:
+        raise ConfigError("--tissue-param", item, "allowed: KEY=NUMBER or KEY=N1,N2,... (e.g. tau=0.5,5)") from None
+    return values[0] if len(values) == 1 else tuple(values)
+
+
+def plant_tissue_from(args: argparse.Namespace, jaw: TissueParams):
+    """The plant's tissue record of ``--tissue``/``--tissue-param`` over ``[plant.tissue]``; None: exponential.
+
+    alpha and beta of a model that has them are the scenario's (``--alpha``, ``--beta``,
+    ``[tissue]``), so the reference, the noise scales and the plant use one number: giving
+    them as tissue parameters is refused.
+    """
+    name, params, where = None, {}, "--tissue-param"
+    if getattr(args, "config", None) is not None:
+        plant = load_config(args.config).get(PLANT_TABLE)
+        if plant is not None:
+            if not isinstance(plant, dict) or set(plant) - {"tissue"} or not isinstance(plant.get("tissue", {}), dict):
+                raise ConfigError(f"--config [{PLANT_TABLE}]", plant, "allowed: one table [plant.tissue]")
+            table = dict(plant.get("tissue", {}))
+            name = table.pop("model", None)
+            params, where = table, f"--config [{PLANT_TABLE}.tissue]"
+    if getattr(args, "plant_tissue", None) is not None:
+        if name is not None and args.plant_tissue != name:
+            params, where = {}, "--tissue-param"  # another model than the file's: its parameters do not apply
+        name = args.plant_tissue
+    for item in getattr(args, "plant_tissue_params", None) or []:
+        key, eq, text = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError("--tissue-param", item, "allowed: KEY=VALUE, e.g. tau=0.5,5")
+        params[key.strip()] = _tissue_value(item, text)
+        where = "--tissue-param"
+    if name is None and not params:
+        return None
+    model = tissue_models.get(tissue_models.DEFAULT if name is None else name)
+    allowed = [k for k in model.parameter_names() if k not in ("alpha", "beta")]
+    for key in params:
+        if key in ("alpha", "beta") and key in model.parameter_names():
+            raise ConfigError(where, key, f"allowed: {', '.join(allowed) or 'none'} (alpha and beta are --alpha, --beta)")
+        if key not in model.parameter_names():
+            raise ConfigError(where, key, f"allowed: a parameter of {model.name}: {', '.join(allowed) or 'none'}")
+    shared = {k: getattr(jaw, k) for k in ("alpha", "beta") if k in model.parameter_names()}
+    return model.make(**shared, **params)
 
 
 CONTROLLER_TABLE = "controller"
