@@ -5,7 +5,9 @@ over each step, the tissue force evaluated at every stage (MuJoCo: in the
 passive callback), so they should agree to round-off: the paper-length run
 takes 200,000 steps, each adding a few ulps of error to a position of order
 5e-2 m, so differences of order 1e-15 m per step, 1e-12 m or less over the
-run, are round-off; the acceptance bounds are 1e-9 m and 1e-8 m/s.
+run, are round-off; the acceptance bounds are 1e-9 m and 1e-8 m/s. The same holds for every
+tissue model of :mod:`graspsim.tissues` (``--tissue``): MuJoCo integrates its internal
+states with the jaw (:mod:`graspsim.plants.mujoco`).
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ class Agreement:
     """max |u_applied| deviation in [N]."""
     cost_rel: float
     """|J_ode - J_mujoco| / J_ode."""
+    internal: float = 0.0
+    """max |z| deviation of the tissue's internal states (0 without any), in the model's unit
+    ([N] for QLV)."""
 
     @property
     def ok(self) -> bool:
@@ -53,4 +58,5 @@ def compare(controller: str, scenario: Scenario, *, plant_options=None, options=
         velocity=float(np.max(np.abs(a.x[:, 1] - b.x[:, 1]))),
         applied_force=float(np.max(np.abs(a.u_applied - b.u_applied))),
         cost_rel=float(abs(a.cost.total - b.cost.total) / abs(a.cost.total)),
+        internal=float(np.max(np.abs(a.x[:, 2:] - b.x[:, 2:]))) if a.x.shape[1] > 2 else 0.0,
     )

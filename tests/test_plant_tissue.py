@@ -153,3 +153,73 @@ def test_bad_tissue_input_is_one_line_and_exit_2(argv, needle, tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in lines[0], proc.stderr
     assert proc.stdout == "" and not out.exists() and list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- MuJoCo
+
+
+@pytest.mark.parametrize("record", MODELS, ids=IDS)
+@pytest.mark.parametrize("controller", ["fldb", "pid"])
+def test_ode_and_mujoco_closed_loops_agree_per_model(record, controller):
+    # MuJoCo's RK4 integrates (p, v, z) with the states as the carrier's activations; the ODE
+    # the same tableau: round-off, within the crosscheck bounds (1e-9 m, 1e-8 m/s) and the
+    # states within 1e-9 of their unit (N for QLV; measured ~1e-14)
+    from graspsim.crosscheck import compare
+
+    a = compare(controller, scenario(record))
+    assert a.ok, a
+    assert a.internal <= 1e-9
+    assert a.applied_force <= 1e-6 and a.cost_rel <= 1e-9
+
+
+@pytest.mark.parametrize("callback", ["native", "python"])
+def test_mujoco_plain_equals_fast_and_records_the_states(callback):
+    record = tissues.make("qlv")
+    sc = scenario(record)
+    opts = {"tissue_callback": callback}
+    fast = run(make("fldb"), sc, backend="mujoco", fast=True, plant_options=opts)
+    plain = run(make("fldb"), sc, backend="mujoco", fast=False, plant_options=opts)
+    ode = run(make("fldb"), sc, backend="ode")
+    assert fast.x.shape == plain.x.shape == (sc.n_samples + 1, 4)
+    np.testing.assert_allclose(fast.x, plain.x, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(fast.x[:, 0], ode.x[:, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.x[:, 2:], ode.x[:, 2:], rtol=0, atol=1e-9)
+    assert np.abs(fast.x[:, 2:]).max() > 0.1
+
+
+def test_an_exponential_and_a_qlv_plant_in_one_process():
+    # the installed callbacks dispatch on each model's userdata: both plants open at once
+    from graspsim.plants.mujoco import MujocoPlant
+
+    base, qlv = scenario(None), scenario(tissues.make("qlv"))
+    with MujocoPlant(base) as p, MujocoPlant(qlv) as q:
+        p.reset(), q.reset()
+        for _ in range(2000):
+            p.step(30.0), q.step(30.0)
+        xe, xq = p.state, q.state
+    ode_e = D.simulate(base.plant_record, np.full(2000, 30.0), h=1e-4, mass=2.0, damping=0.5)[-1]
+    ode_q = D.simulate(qlv.plant_record, np.full(2000, 30.0), h=1e-4, mass=2.0, damping=0.5)[-1]
+    np.testing.assert_allclose(xe, ode_e, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(xq, ode_q, rtol=0, atol=1e-9)
+    assert xq[0] > xe[0] + 1e-4  # the relaxing tissue lets the jaw in further
+
+
+def test_crosscheck_cli_with_a_tissue(capsys):
+    from graspsim.cli import main
+
+    assert main(["crosscheck", "--json", "--controllers", "pid", "--tissue", "qlv", *SHORT]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["tissue"]["model"] == "qlv" and out["rows"][0]["ok"]
+    assert out["rows"][0]["position"] <= 1e-9 and out["rows"][0]["internal"] <= 1e-9
+
+
+def test_done_when_qlv_truth_exponential_belief_fldb_on_mujoco(capsys):
+    # issue 9's done-when (the --model-tissue part is the belief: by default the exponential)
+    from graspsim.cli import main
+
+    argv = ["run", "--tissue", "qlv", "--controller", "fldb", "--json", *SHORT]
+    assert main([*argv, "--backend", "mujoco"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--backend", "ode"]) == 0
+    o = json.loads(capsys.readouterr().out)
+    assert m["J"] == pytest.approx(o["J"], rel=1e-9)

@@ -34,13 +34,15 @@ def main(args) -> int:
                             options=dict(s.options)), controller=s.label) for s in specs]
     if args.json:
         print(json.dumps({
+            "tissue": scenario.plant_record.to_dict(),
             "input_noise": scenario.noise.input_pct, "output_noise": scenario.noise.output_pct, "seed": scenario.seed,
             "tolerance": {"position_m": POSITION_TOLERANCE, "velocity_m_s": VELOCITY_TOLERANCE},
             "rows": [{**r.__dict__, "ok": r.ok} for r in rows],
         }))
     else:
         print(f"ODE vs MuJoCo, {scenario.reference_spec.t_final:g} s at {scenario.conventions.sample_period:g} s, "
-              f"noise {scenario.noise.input_pct:g}% in / {scenario.noise.output_pct:g}% out, seed {scenario.seed}")
+              f"noise {scenario.noise.input_pct:g}% in / {scenario.noise.output_pct:g}% out, seed {scenario.seed}, "
+              f"tissue {scenario.plant_record.model}")
         print(f"{'controller':<12} {'max|dx1| m':>12} {'max|dx2| m/s':>13} {'max|du| N':>11} {'rel dJ':>10}  ok")
         for r in rows:
             print(f"{r.controller:<12} {r.position:12.3e} {r.velocity:13.3e} {r.applied_force:11.3e} {r.cost_rel:10.2e}  {'yes' if r.ok else 'NO'}")

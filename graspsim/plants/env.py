@@ -81,6 +81,8 @@ class GraspTask(control.Task):
 
 def grasp_environment(scenario, *, mjcf_path=None, tissue_callback: str = "native") -> control.Environment:
     """A dm_env environment of one grasp; close it to release the tissue callback."""
+    if getattr(scenario, "plant_tissue", None) is not None:
+        raise ConfigError("tissue", scenario.plant_tissue.model, "allowed: exponential in the dm_control environment")
     xml = grasper_xml(scenario, mjcf_path)
     try:
         physics = dm_mujoco.Physics.from_xml_string(xml)

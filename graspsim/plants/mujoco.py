@@ -8,6 +8,13 @@ backends. The exponential tissue force is added by a passive-force callback
 (:mod:`graspsim.plants.callbacks`): ``qfrc_applied`` would be held through the
 RK4 stages, which is wrong for a stiff spring; the callback is evaluated at
 every stage and matches the RK4 ODE to round-off.
+
+Another tissue model of :mod:`graspsim.tissues` (``Scenario.plant_tissue``) has its force
+added by its own compiled callback, and its internal states z_1..z_n ride as the
+activations of a carrier actuator (``tissue_state``: ``dyntype="user"``, ``actdim=n``,
+gain 0) whose rates ``mjcb_act_dyn`` writes, so MuJoCo's own RK4 integrates (p, v, z)
+together; the plant's state is (x1, x2, z) (``tests/test_tissue_mujoco.py`` proves the
+scheme, ``tests/test_plant_tissue.py`` the closed loop).
 """
 
 from __future__ import annotations
@@ -22,7 +29,10 @@ import numpy as np
 from graspsim.errors import ConfigError
 from graspsim.plants import callbacks
 from graspsim.plants.base import PlantBackend
-from graspsim.plants.native import TAG, mj_step_address
+from graspsim.plants.native import HEADER_N, TAG, TAG_N, mj_step_address, tissue_callbacks
+
+CARRIER = "tissue_state"
+"""Name of the actuator whose activations are the tissue's internal states z (gain 0)."""
 
 def default_mjcf() -> Path:
     """The grasper model shipped with graspsim (package data of ``graspsim.mjcf``)."""
@@ -62,7 +72,16 @@ def grasper_xml(scenario, mjcf_path: str | Path | None = None) -> str:
     root.option.timestep = conv.step
     root.option.integrator = "RK4"
     root.option.gravity = [0.0, 0.0, 0.0]
-    root.size.nuserdata = max(3, root.size.nuserdata or 0)
+    record = getattr(scenario, "plant_tissue", None)
+    if record is None:
+        root.size.nuserdata = max(3, root.size.nuserdata or 0)
+    else:
+        root.size.nuserdata = max(HEADER_N + len(record.packed()), root.size.nuserdata or 0)
+        if record.n_internal:
+            # the tissue's internal states ride as this actuator's activations: user dynamics
+            # (mjcb_act_dyn), integrated by MuJoCo's RK4 with the jaw; gain 0, so no force
+            root.actuator.add("general", name=CARRIER, joint=joint, dyntype="user",
+                              actdim=record.n_internal, gainprm=[0.0], biastype="none")
     return root.to_xml_string()
 
 
@@ -91,19 +110,38 @@ class MujocoPlant(PlantBackend):
             )
         self.model = load_model(scenario, mjcf_path)
         self.data = mujoco.MjData(self.model)
-        self._userdata = (TAG, scenario.tissue.alpha, scenario.tissue.beta)
-        self.data.userdata[:3] = self._userdata
+        record = scenario.plant_tissue
+        self.n_internal = 0 if record is None else record.n_internal
+        self._adr = 0
+        if record is None:  # the paper's exponential: alpha and beta
+            self._userdata = (TAG, scenario.tissue.alpha, scenario.tissue.beta)
+        else:
+            carrier = -1
+            if self.n_internal:
+                carrier = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, CARRIER)
+                self._adr = int(self.model.actuator_actadr[carrier])
+            if tissue_callback == "native":
+                passive, act_dyn = tissue_callbacks(record)
+                fns = (float(passive.address), float(act_dyn.address))
+            else:
+                fns = (float(callbacks.python_tissue_key(record)), 0.0)
+            prm = record.packed()
+            self._userdata = (TAG_N, *fns, float(carrier), float(self._adr), float(len(prm)), *prm)
+        self.data.userdata[: len(self._userdata)] = self._userdata
         self.substeps = scenario.conventions.substeps
         self.tissue_callback = tissue_callback
         callbacks.acquire(tissue_callback)
         self._open = True
-        self._x = np.zeros(2)
+        self._x = np.zeros(2 + self.n_internal)
 
     def reset(self, x0=(0.0, 0.0)) -> None:
         mujoco.mj_resetData(self.model, self.data)
-        self.data.userdata[:3] = self._userdata
+        self.data.userdata[: len(self._userdata)] = self._userdata
         self.data.qpos[0], self.data.qvel[0] = float(x0[0]), float(x0[1])
-        self._x[:] = x0
+        x = np.zeros(2 + self.n_internal)
+        x[: len(x0)] = x0
+        self.data.act[self._adr : self._adr + self.n_internal] = x[2:]
+        self._x[:] = x
 
     def step(self, force: float) -> float:
         d = self.data
@@ -114,12 +152,13 @@ class MujocoPlant(PlantBackend):
 
     @property
     def state(self) -> np.ndarray:
-        return np.array([self.data.qpos[0], self.data.qvel[0]])
+        d, a = self.data, self._adr
+        return np.concatenate([[d.qpos[0], d.qvel[0]], d.act[a : a + self.n_internal]])
 
     def compiled_step(self):
         d = self.data
         plant = (mj_step_address(), self.model._address, d._address, d.ctrl, d.qpos, d.qvel,
-                 d.actuator_force, self.substeps)
+                 d.actuator_force, self.substeps, d.act, self._adr)
         self._x[:] = self.state
         return "mujoco", plant, self._x
 
