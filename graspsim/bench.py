@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -134,6 +135,26 @@ def mujoco_step_floor(scenario: Scenario) -> float:
             np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
 
     return _median_time(go, 3, "bare mj_step floor")
+
+
+def tissue_runs(scenario: Scenario, *, repeats: int, controller: str = "fldb") -> dict[str, Any]:
+    """Seconds per compiled closed-loop run on the 4-state ``qlv`` plant beside the exponential's.
+
+    Issue 9 Sec. 7: the 20-s, 0.1-ms run on qlv within 2x the exponential's compiled run,
+    on both backends (the controller's belief is the exponential in both).
+    """
+    from graspsim import tissues
+
+    base = scenario.with_noise(5.0, 5.0, seed=0)
+    qlv = replace(base, plant_tissue=tissues.make("qlv", alpha=base.tissue.alpha, beta=base.tissue.beta))
+    times = {"exponential": {}, "qlv": {}}
+    for label, sc in (("exponential", base), ("qlv", qlv)):
+        for backend in ("ode", "mujoco"):
+            times[label][backend] = _median_time(lambda: run(make(controller), sc, backend=backend, fast=True), repeats)
+    return {
+        "tissue_run_s": {**times, "controller": controller},
+        "qlv_over_exponential": {b: times["qlv"][b] / times["exponential"][b] for b in ("ode", "mujoco")},
+    }
 
 
 def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str, Any]:
@@ -406,6 +427,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out["mujoco_step_floor_run_s"] = mujoco_step_floor(scenario)
     out["python_callback_over_native"] = {
         k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
+    out.update(tissue_runs(scenario, repeats=repeats))
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
     out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100))
