@@ -214,10 +214,10 @@ def test_crosscheck_cli_with_a_tissue(capsys):
 
 
 def test_done_when_qlv_truth_exponential_belief_fldb_on_mujoco(capsys):
-    # issue 9's done-when (the --model-tissue part is the belief: by default the exponential)
+    # issue 9's done-when: qlv truth, exponential belief (FLDB mismatched), both backends agree
     from graspsim.cli import main
 
-    argv = ["run", "--tissue", "qlv", "--controller", "fldb", "--json", *SHORT]
+    argv = ["run", "--tissue", "qlv", "--model-tissue", "exponential", "--controller", "fldb", "--json", *SHORT]
     assert main([*argv, "--backend", "mujoco"]) == 0
     m = json.loads(capsys.readouterr().out)
     assert main([*argv, "--backend", "ode"]) == 0
