@@ -124,8 +124,9 @@ def mujoco_step_floor(scenario: Scenario) -> float:
     n = scenario.n_samples
     z = np.zeros(n)
     table = np.zeros((n, 1))
+    # the plant tuple of MujocoPlant.compiled_step on the exponential tissue (no carrier states)
     plant = (mj_step_address(), model._address, data._address, data.ctrl, data.qpos, data.qvel,
-             data.actuator_force, 1)
+             data.actuator_force, 1, data.act, 0)
     seg = mujoco_segment()
 
     def go():
