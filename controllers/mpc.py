@@ -426,21 +426,31 @@ class MPC(Controller):
         }
 
 
-@register("mpc_rti")
-class MPCRTI(MPC):
-    """MPC at servo rate: real-time iteration (``mode="rti"``) re-planning every 1 ms (1 kHz).
+def _variant(name: str, defaults: dict[str, Any], doc: str) -> type:
+    """Register ``name``: :class:`MPC` with other defaults for some options (a first-class variant).
 
-    Every option of :class:`MPC`; only the defaults of ``mode`` and ``applied_horizon`` differ.
+    Every option of :class:`MPC` stays settable; :mod:`graspsim.controllers.options` reads the
+    variant's signature, so ``--set`` and the recorded options see its own defaults.
     """
 
-    _DEFAULTS = {"mode": "rti", "applied_horizon": 0.001}
-
     def __init__(self, **options: Any) -> None:
-        super().__init__(**{**self._DEFAULTS, **options})
+        MPC.__init__(self, **{**defaults, **options})
+
+    __init__.__signature__ = inspect.signature(MPC.__init__).replace(parameters=[
+        p.replace(default=defaults.get(p.name, p.default))
+        for p in inspect.signature(MPC.__init__).parameters.values()])
+    __init__.__annotations__ = dict(MPC.__init__.__annotations__)
+    cls = type(name.upper(), (MPC,), {"__init__": __init__, "__doc__": doc, "_DEFAULTS": dict(defaults),
+                                       "__module__": __name__})
+    return register(name)(cls)
 
 
-MPCRTI.__init__.__signature__ = inspect.signature(MPC.__init__).replace(parameters=[
-    p.replace(default=MPCRTI._DEFAULTS.get(p.name, p.default))
-    for p in inspect.signature(MPC.__init__).parameters.values()])
-MPCRTI.__init__.__annotations__ = dict(MPC.__init__.__annotations__)
-"""MPC's keyword options, their types and this variant's defaults (what :mod:`controllers.options` reads)."""
+MPCRTI = _variant("mpc_rti", {"mode": "rti", "applied_horizon": 0.001},
+                  """MPC at servo rate: real-time iteration (``mode="rti"``) re-planning every 1 ms (1 kHz).""")
+
+MPCFast = _variant("mpc_fast", {"applied_horizon": 0.01},
+                   """MPC re-planning every 10 ms, each plan solved to convergence (issue 11).
+
+                   The paper's MPC applies each plan open loop for t_a = 1 s; re-planning 100x as often
+                   from the EKF's estimate closes most of the gap to FLDB under input noise while keeping
+                   MPC's advantage under output noise (README, "One controller for the noise plane").""")

@@ -22,9 +22,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLORS = {"pid": "tab:red", "fldb": "tab:green", "olopt": "tab:blue", "mpc": "tab:purple", "feedforward": "tab:gray",
-          "mpc_rti": "tab:pink"}
+          "mpc_rti": "tab:pink", "mpc_fast": "goldenrod"}
 LABELS = {"pid": "PID", "fldb": "FLDB", "olopt": "OLOPT", "mpc": "MPC", "feedforward": "feedforward",
-          "mpc_rti": "MPC (RTI, 1 kHz)"}
+          "mpc_rti": "MPC (RTI, 1 kHz)", "mpc_fast": "MPC (10-ms re-plan)"}
 
 
 _OTHER_COLORS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black", "gold", "navy")
