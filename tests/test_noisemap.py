@@ -88,3 +88,35 @@ def test_claims_hold_on_a_paper_like_map_and_fail_on_another():
     sub = noisemap.summarize(_rows(lambda i, o: "pid", ins, outs, names=("pid", "fldb")), ("pid", "fldb"),
                              noisemap.cells_of(ins, outs))
     assert noisemap.paper_claims(sub, ("pid", "fldb"))["mpc_best_over_widest_range"]["holds"] is None
+
+
+def test_near_test_exact_one_sided_p_and_ratio():
+    """Within 10 % of the best: the ratio of means, and the one-sided Wilcoxon signed-rank test of
+    1.1 J_best - J_candidate > 0. With all 10 differences positive the exact null puts p at
+    2^-10 (one sign pattern of 1024); all negative gives p = 1; a diverged run (inf) is the most
+    negative difference, so it can never count as near."""
+    rng = np.random.default_rng(3)
+    best = rng.uniform(1.0, 2.0, 10)
+    near = stats.near_test(1.05 * best, best, names=("a", "b"))
+    assert near.ratio == pytest.approx(1.05, rel=1e-12) and near.within
+    assert near.p_value == pytest.approx(2.0**-10, rel=1e-12) and near.significant
+    far = stats.near_test(1.2 * best, best, names=("a", "b"))
+    assert not far.within and far.p_value == pytest.approx(1.0) and not far.significant
+    diverged = stats.near_test(np.r_[best[:9], math.inf], best, names=("a", "b"))
+    assert diverged.ratio == math.inf and not diverged.within
+    itself = stats.near_test(best, best, names=("b", "b"))
+    assert itself.ratio == 1.0 and itself.within and itself.significant
+
+
+def test_coverage_counts_the_cells_a_controller_is_near_the_best_in():
+    seeds = range(10)
+    cells = []
+    for i, factor in enumerate((1.0, 1.05, 1.3)):  # b against a: equal, 5 % worse, 30 % worse
+        per = {"a": {s: 1.0 + 0.1 * s for s in seeds}, "b": {s: factor * (1.0 + 0.1 * s) for s in seeds}}
+        cells.append({"input_noise": float(i), "output_noise": 0.0,
+                      **noisemap.cell_statistics(per, ["a", "b"])})
+    cov = noisemap.coverage(cells, ["a", "b"])
+    assert cov["a"]["within"] == 3 and cov["a"]["everywhere"]
+    assert cov["b"]["within"] == 2 and not cov["b"]["everywhere"]
+    assert cov["b"]["missed"] == [{"input_noise": 2.0, "output_noise": 0.0, "best": "a",
+                                   "ratio": pytest.approx(1.3)}]

@@ -151,6 +151,7 @@ def summarize_map(rows, names, inputs, outputs) -> dict:
         summ = noisemap.summarize(rows, names, cells, convention=conv)
         out[f"cells_{conv}"] = summ
         out[f"claims_{conv}"] = noisemap.paper_claims(summ, names)
+        out[f"coverage_{conv}"] = noisemap.coverage(summ, names)
     out["not_ok"] = [{k: r[k] for k in ("controller", "input_noise", "output_noise", "seed", "status", "message")}
                      for r in rows if r["status"] != "ok"]
     return out
@@ -196,6 +197,17 @@ def print_map(result: dict, names, inputs, outputs, out) -> None:
         for name, cl in result[f"claims_{conv}"].items():
             verdict = {True: "holds", False: "does not hold", None: "not evaluated"}[cl["holds"]]
             print(f"  {name}: {verdict}  {json.dumps(cl['evidence'], default=float)}")
+    from graspsim.experiments.noisemap import NEAR_FACTOR
+
+    cov = result.get("coverage_measured", {})
+    if cov:
+        print(f"best or within {round((NEAR_FACTOR - 1) * 100)} % of the best (mean J; significant: one-sided "
+              "Wilcoxon, alpha 0.05):")
+        for n, c in cov.items():
+            worst = c["missed"][0] if c["missed"] else None
+            tail = f"; worst miss {worst['ratio']:.3g}x at ({worst['input_noise']:g} %, {worst['output_noise']:g} %)" \
+                if worst else ""
+            print(f"  {n}: {c['within']}/{c['cells']} cells ({c['within_significant']} significant){tail}")
     if result["not_ok"]:
         print(f"{len(result['not_ok'])} runs did not finish (J = inf): see results.json 'not_ok'")
     print(f"wrote {out}/results.csv, results.json, fig6_map_*.png")

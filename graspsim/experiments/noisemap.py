@@ -26,6 +26,8 @@ from graspsim.experiments import stats
 from graspsim.experiments.store import cost_field
 from graspsim.noise import MAX_NOISE_PCT
 
+NEAR_FACTOR = 1.1
+"""A controller "within 10 % of the best" has mean J <= 1.1 x the cell's best (issue 11)."""
 OPEN_LOOP = "olopt"
 FEEDBACK_LINEARIZATION = "fldb"
 MPC = "mpc"
@@ -89,12 +91,38 @@ def cell_statistics(per: dict[str, dict[int, float]], controllers: Sequence[str]
         "ranking": order,
         "winner": order[0],
     }
+    if seeds:
+        entry["near_best"] = {c: stats.near_test(costs[c], costs[order[0]], factor=NEAR_FACTOR,
+                                                 names=(c, order[0])).as_dict() for c in controllers}
     if len(order) > 1:
         t = stats.paired_test(costs[order[0]], costs[order[1]], names=(order[0], order[1]))
         entry.update(runner_up=order[1], p_value=t.p_value, significant=t.significant, n_paired=t.n)
     else:
         entry.update(runner_up=None, p_value=math.nan, significant=False, n_paired=0)
     return entry
+
+
+def coverage(cells: list[dict], controllers: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per controller: in how many cells it is the best or within 10 % of the best (by mean J),
+    in how many of those significantly (:func:`stats.near_test`), and the cells where it is not,
+    worst first with their ratio to the best. ``everywhere`` is True when no cell is missed."""
+    out: dict[str, dict[str, Any]] = {}
+    for n in controllers:
+        near = [c for c in cells if "near_best" in c]
+        missed = [c for c in near if not c["near_best"][n]["within"]]
+        weak = [c for c in near if c["near_best"][n]["within"] and not c["near_best"][n]["significant"]]
+        out[n] = {
+            "cells": len(near),
+            "best": sum(c["winner"] == n for c in near),
+            "within": len(near) - len(missed),
+            "within_significant": sum(c["near_best"][n]["significant"] for c in near),
+            "everywhere": not missed and bool(near),
+            "missed": sorted(({"input_noise": c["input_noise"], "output_noise": c["output_noise"],
+                               "best": c["winner"], "ratio": c["near_best"][n]["ratio"]} for c in missed),
+                             key=lambda m: -m["ratio"]),
+            "within_not_significant": [(c["input_noise"], c["output_noise"]) for c in weak],
+        }
+    return out
 
 
 def _mean_angle(cells: list[dict], name: str, in_max: float, out_max: float) -> float | None:

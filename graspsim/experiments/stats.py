@@ -13,6 +13,11 @@
   the largest difference. With n paired seeds the smallest two-sided p is
   2 / 2^n: at alpha = 0.05 it takes at least 6 seeds to declare any winner
   significant.
+* :func:`near_test`: whether a controller is within a factor (1.1: within 10 %) of
+  the cell's best, by the one-sided Wilcoxon signed-rank test of
+  ``factor * J_best - J_candidate > 0`` on their common seeds (issue 11: one controller
+  best or within 10 % of the best everywhere). With n seeds the smallest one-sided p
+  is 1 / 2^n (1e-3 at 10 seeds).
 """
 
 from __future__ import annotations
@@ -117,6 +122,49 @@ def paired_test(winner: Sequence[float], runner_up: Sequence[float], *, names=("
         return PairedTest(names[0], names[1], 0, 1.0, False)
     p = float(stats.wilcoxon(d, alternative="two-sided").pvalue)
     return PairedTest(names[0], names[1], int(d.size), p, bool(p < alpha))
+
+
+@dataclass(frozen=True)
+class NearTest:
+    """Candidate against the cell's best: is it within ``factor`` of the best's J?"""
+
+    candidate: str
+    best: str
+    factor: float
+    ratio: float
+    """mean J of the candidate / mean J of the best (1 for the best itself; inf if it diverged)."""
+    within: bool
+    """ratio <= factor (by the means)."""
+    p_value: float
+    """One-sided Wilcoxon p of ``factor * J_best - J_candidate > 0``; 0 for the best itself."""
+    significant: bool
+    """p_value < alpha: within ``factor`` of the best, significantly (the best itself: True)."""
+
+    def as_dict(self) -> dict:
+        return {"candidate": self.candidate, "best": self.best, "factor": self.factor, "ratio": self.ratio,
+                "within": self.within, "p_value": self.p_value, "significant": self.significant}
+
+
+def near_test(candidate: Sequence[float], best: Sequence[float], *, factor: float = 1.1,
+              names=("candidate", "best"), alpha: float = ALPHA) -> NearTest:
+    """Is ``candidate`` within ``factor`` of ``best`` (paired by seed)? Ratio of means, and the
+    one-sided Wilcoxon signed-rank test of d = factor * best - candidate > 0 (a diverged
+    candidate run, inf, is the most negative difference; a diverged best run the most positive)."""
+    from scipy import stats
+
+    a = np.asarray(candidate, dtype=float)
+    b = np.asarray(best, dtype=float)
+    if names[0] == names[1]:
+        return NearTest(names[0], names[1], factor, 1.0, True, 0.0, True)
+    ma, mb = float(np.mean(a)) if a.size else math.nan, float(np.mean(b)) if b.size else math.nan
+    ratio = math.inf if math.isinf(ma) else (ma / mb if mb > 0 else math.nan)
+    fb = factor * b
+    finite = np.r_[a, fb][np.isfinite(np.r_[a, fb])]
+    big = (np.max(np.abs(finite)) if finite.size else 0.0) * 4.0 + 1.0
+    d = np.where(np.isfinite(fb), fb, big) - np.where(np.isfinite(a), a, big)
+    d = d[d != 0.0]
+    p = float(stats.wilcoxon(d, alternative="greater").pvalue) if d.size else 1.0
+    return NearTest(names[0], names[1], factor, ratio, bool(ratio <= factor), p, bool(p < alpha))
 
 
 def ranking(means: Mapping[str, float]) -> list[str]:
