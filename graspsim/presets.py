@@ -121,6 +121,11 @@ class Scenario:
     """The plant's tissue law (a :mod:`graspsim.tissues` record); None: the exponential law of
     ``tissue``'s alpha and beta (Eq. 1), the paper's 2-state plant. Only the plant reads it:
     the controllers get the scenario without it (:meth:`for_controllers`)."""
+    model_tissue: TissueRecord | None = None
+    """The controllers' tissue law (a :mod:`graspsim.tissues` record, the belief's as
+    ``plant_tissue`` is the truth's); None: the exponential law of ``belief``'s alpha and beta.
+    alpha and beta of a model that has them are the belief's (``--model-alpha``, ``--model-beta``).
+    The controllers keep it (:meth:`for_controllers`); :attr:`belief_record` resolves it."""
 
     def __post_init__(self) -> None:
         validate_seed(self.seed)
@@ -129,25 +134,27 @@ class Scenario:
                 raise ConfigError("model", self.model, "allowed: a TissueParams (the exponential model) or None")
             if self.model.peak_force != self.tissue.peak_force:  # the actuator limit is the task's
                 object.__setattr__(self, "model", replace(self.model, peak_force=self.tissue.peak_force))
-        self._check_plant_tissue()
+        self._check_record("plant_tissue", self.tissue, "", "tissue")
+        self._check_record("model_tissue", self.belief, "model-", "model.tissue")
 
-    def _check_plant_tissue(self) -> None:
-        rec = self.plant_tissue
+    def _check_record(self, attr: str, jaw: TissueParams, flag: str, where: str) -> None:
+        rec = getattr(self, attr)
         if rec is None:
             return
         if not isinstance(rec, TissueRecord):
-            raise ConfigError("plant_tissue", rec, "allowed: a graspsim.tissues record or None")
-        # alpha and beta, where the model has them, are the scenario's (--alpha, --beta, [tissue]):
-        # one number for the reference, the noise scales and the plant
+            raise ConfigError(attr, rec, "allowed: a graspsim.tissues record or None")
+        # alpha and beta, where the model has them, are the scenario's (--alpha, --beta, [tissue];
+        # the belief's --model-alpha, --model-beta): one number for the reference, the noise scales
+        # and the plant, or for everything the controllers model
         for name in ("alpha", "beta"):
-            if hasattr(rec, name) and getattr(rec, name) != getattr(self.tissue, name):
+            if hasattr(rec, name) and getattr(rec, name) != getattr(jaw, name):
                 raise ConfigError(
-                    f"tissue.{rec.model}.{name}",
+                    f"{where}.{rec.model}.{name}",
                     getattr(rec, name),
-                    f"allowed: the scenario's {name} ({getattr(self.tissue, name):g}; set it by --{name})",
+                    f"allowed: the scenario's {flag}{name} ({getattr(jaw, name):g}; set it by --{flag}{name})",
                 )
         if rec.model == tissues.DEFAULT:
-            object.__setattr__(self, "plant_tissue", None)  # the paper's plant, its 2-state fast path
+            object.__setattr__(self, attr, None)  # the paper's law, its 2-state fast path
 
     @property
     def plant_record(self) -> TissueRecord:
@@ -171,9 +178,16 @@ class Scenario:
         return self.tissue if self.model is None else self.model
 
     @property
+    def belief_record(self) -> TissueRecord:
+        """The controllers' tissue law: ``model_tissue``, or the exponential law of ``belief``."""
+        if self.model_tissue is None:
+            return ExponentialParams.from_tissue(self.belief)
+        return self.model_tissue
+
+    @property
     def mismatched(self) -> bool:
         """Whether the controllers' model differs from the plant's tissue (another law, or other values)."""
-        return self.plant_tissue is not None or self.belief != self.tissue
+        return self.belief_record != self.plant_record or self.belief != self.tissue
 
     @property
     def task_weights(self) -> CostWeights:
@@ -220,6 +234,7 @@ class Scenario:
     def as_dict(self) -> dict:
         d = asdict(self)
         d["plant_tissue"] = self.plant_record.to_dict()
+        d["model_tissue"] = self.belief_record.to_dict()  # the belief's law, resolved
         d["conventions"]["physics_step"] = self.conventions.step
         d["weights"]["control"] = self.weights.rho(self.tissue)
         d["model"] = asdict(self.belief)  # the belief, resolved: equal to "tissue" without a model
