@@ -10,6 +10,7 @@ from __future__ import annotations
 from numba.extending import register_jitable
 
 from graspsim.controllers.estimators import ekf_correct, ekf_predict
+from graspsim.controllers.identification import ident_correct, ident_parameters, ident_predict, ident_state
 from graspsim.tissue import inverse_dynamics
 
 TABLE = 0
@@ -20,6 +21,8 @@ FLDB = 2
 """Feedback linearization + deadbeat, Eq. 8 (:mod:`graspsim.controllers.fldb`)."""
 TABLE_EKF = 3
 """u_k = table[k, 0] while an EKF (:mod:`graspsim.controllers.estimators`) tracks the state: MPC with estimator="ekf"."""
+FLDB_ADAPTIVE = 4
+"""Eq. 8 with the current estimates of an online estimator (:mod:`graspsim.controllers.fldb_adaptive`)."""
 
 
 @register_jitable(inline="always")
@@ -81,12 +84,34 @@ def table_ekf_law(params, state, row, y1, y2):
     return u
 
 
-KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF"}
+@register_jitable(inline="always")
+def fldb_adaptive_law(params, state, row, y1, y2):
+    """Eq. 8 by certainty equivalence: the estimator corrected by y, the law on its (alpha, beta, d).
+
+    params = (m, a1, a2, a3, unused, state_feedback, unused, unused, *estimator params), where
+    state_feedback 1 feeds back the estimator's state (x1, x2) and 0 the measurement;
+    state = the estimator's state (:mod:`graspsim.controllers.identification`);
+    row = (r + reference probe, input probe [N]). The estimator is then predicted under the
+    commanded force, probe included.
+    """
+    ep = params[8:]
+    ident_correct(ep, state, y1, y2)
+    a, b, d = ident_parameters(ep, state)
+    x1, x2 = y1, y2
+    if params[5] > 0.5:
+        x1, x2 = ident_state(ep, state, y1, y2)
+    v = params[1] * x1 + params[2] * x2 + params[3] * row[0]
+    u = inverse_dynamics(x1, x2, v, params[0], d, a, b) + row[1]
+    ident_predict(ep, state, u)
+    return u
+
+
+KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF", FLDB_ADAPTIVE: "FLDB_ADAPTIVE"}
 """Every law kind :func:`evaluate` knows, by number."""
 
-ALLOWED_KINDS = "allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF)"
+ALLOWED_KINDS = "allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE)"
 
-UNKNOWN_KIND = "unknown law kind; allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF)"
+UNKNOWN_KIND = "unknown law kind; allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE)"
 """The error of :func:`evaluate`: one constant string, because numba before 0.68 cannot lower a
 message built at run time inside compiled code (the runner names the offending kind before the
 loop starts, :func:`graspsim.runner.run`)."""
@@ -107,4 +132,6 @@ def evaluate(kind, params, state, row, y1, y2):
         return fldb_law(params, state, row, y1, y2)
     if kind == TABLE_EKF:
         return table_ekf_law(params, state, row, y1, y2)
+    if kind == FLDB_ADAPTIVE:
+        return fldb_adaptive_law(params, state, row, y1, y2)
     raise ValueError(UNKNOWN_KIND)

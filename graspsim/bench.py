@@ -158,6 +158,23 @@ def tissue_runs(scenario: Scenario, *, repeats: int, controller: str = "fldb") -
     }
 
 
+def adaptive_runs(scenario: Scenario, *, repeats: int) -> dict[str, Any]:
+    """Seconds per compiled 20-s, 0.1-ms ``fldb-adaptive`` run with the joint EKF (issue 10 Sec. 6: <= 0.1 s).
+
+    At 5 %/5 % noise on the liver, the model at alpha 25 N against a truth of 60 N (the filter
+    learns throughout); beside it the plain ``fldb``'s compiled run on the same scenario, and the
+    grid RLS's for comparison.
+    """
+    sc = replace(scenario.with_noise(5.0, 5.0, seed=0), tissue=replace(scenario.tissue, alpha=60.0),
+                 model=replace(scenario.tissue, alpha=25.0))
+    out = {}
+    for label, name, opts in (("ekf", "fldb-adaptive", {"estimator": "ekf"}), ("rls", "fldb-adaptive", {"estimator": "rls"}),
+                              ("fldb", "fldb", {})):
+        out[label] = _median_time(lambda: run(make(name, **opts), sc, backend="ode", fast=True), 4 * repeats,
+                                  f"{name} {label} on ode")
+    return {"adaptive_fldb_run_s": out, "adaptive_fldb_ekf_over_fldb": out["ekf"] / out["fldb"]}
+
+
 def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str, Any]:
     """Runs per second of PID and FLDB over ``n_seeds`` noise realisations, per worker count."""
     sc = scenario.with_noise(5.0, 5.0)
@@ -429,6 +446,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out["python_callback_over_native"] = {
         k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
     out.update(tissue_runs(scenario, repeats=repeats))
+    out.update(adaptive_runs(scenario, repeats=repeats))
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
     out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100))

@@ -54,7 +54,7 @@ def run_options(args) -> dict:
 
 def summary(rollout, scenario, spec) -> dict:
     """The JSON record of one run."""
-    return {
+    record = {
         "controller": rollout.controller,
         "label": spec.label,
         "options": dict(spec.options),
@@ -72,6 +72,9 @@ def summary(rollout, scenario, spec) -> dict:
         "path": rollout.path,
         "wall_time_s": rollout.wall_time,
     }
+    if "estimates" in rollout.controller_info:  # an adaptive controller: what it learned, with its sigma
+        record["estimates"] = rollout.controller_info["estimates"]
+    return record
 
 
 def write_trajectory(path: Path, r) -> None:
