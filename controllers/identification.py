@@ -72,7 +72,10 @@ Why this form and not a Taylor series of e^{beta p} (linear in alpha beta^k / k!
 must be truncated where beta p reaches 1.1 (the peak force), and the least-squares fit then
 folds the missing terms into the kept ones, a bias in beta of several per cent that no amount
 of data removes; the grid is exact at its points and its resolution is a setting.
-Covariance management: forgetting in (0, 1]; P is kept between a floor (``min_relative_std``:
+Excitation gate: V_j learns only while the filtered speed |s H[p]| is above the noise
+(``excitation_threshold``), because holding still the measured motion is the loop's reaction to
+its own measurement noise, which biases the profile (errors in variables); alpha_j, d_j learn
+always. Covariance management: forgetting in (0, 1]; P is kept between a floor (``min_relative_std``:
 never collapses, the estimator stays alert) and its prior (trace(P) <= trace(P_0): never winds
 up when nothing excites, as during the hold).
 
@@ -80,8 +83,10 @@ Identifiability (issue 10 Sec. 2). During the hold p = p0, so only F0 = alpha (e
 is observed: for the EKF the (ln alpha, ln beta) block of P stretches along the curve
 d ln alpha / d ln beta = -beta p0 e^{beta p0} / (e^{beta p0} - 1) (correlation -> -1, the large
 eigenvalue's eigenvector along that tangent) and the random walk lets it grow; for the RLS every
-beta_j fits the hold equally, V stops telling them apart and, as forgetting erases the ramp,
-beta drifts back to its prior along the same curve. :class:`ProbeSettings` adds a small probing
+alpha_j adapts to F0 / (e^{beta_j p0} - 1), so every beta_j fits the hold equally, the gate
+stops V (beta stays where the ramp put it) and the profile's curvature, hence var(beta), is
+the ramp's, while var(alpha_j) shrinks: the correlation tends to -1 too. Without the gate the
+noise-driven motion slides (alpha, beta) along the curve to the grid's edge. :class:`ProbeSettings` adds a small probing
 signal on the reference or on the input that makes beta observable during the hold, at a cost
 in J that the identification study reports (:mod:`graspsim.experiments.identify`).
 """
@@ -123,8 +128,8 @@ EKF_STATE = 80
 EKF_PARAMS = 21
 
 # -- grid RLS: params[8:] = lambda_f, sigma_e^2, update_every, G, s_beta^2, trace(P0), Paa_min,
-#    Pdd_min, Phi (3x3), Gamma (3), lambda (filter), ln beta_j (G)
-_R_GRID = 29
+#    Pdd_min, Phi (3x3), Gamma (3), lambda (filter), v_min (excitation gate), ln beta_j (G)
+_R_GRID = 30
 _R_HEAD = 20
 _R_STRIDE = 9
 """State of the RLS: [0] samples seen, [1] last position, [2:5] alpha, beta, d estimates,
@@ -283,6 +288,7 @@ def _rls_update(ep, s):
     r = ep[9]
     pmax = ep[13]
     G = int(ep[11])
+    excited = abs(v) >= ep[29]
     for j in range(G):
         b = _R_HEAD + _R_STRIDE * j
         phi = s[b]
@@ -310,7 +316,8 @@ def _rls_update(ep, s):
             s[b + 3] += k1 * eps
             paa -= k1 * g1
             tr = paa
-        s[b + 8] = lam * s[b + 8] + eps * eps / S
+        if excited:
+            s[b + 8] = lam * s[b + 8] + eps * eps / S
         # covariance management: never above the prior (no wind-up), never below the floor
         if tr > pmax:
             f = pmax / tr
@@ -571,6 +578,12 @@ class RLSSettings:
     """s_beta: prior std of ln beta (the profile's regulariser)."""
     min_relative_std: float = 1e-3
     """Floor of P: std of alpha_j (and d_j) at least this fraction of the model's value."""
+    excitation_threshold: float = 5.0
+    """The profile over beta (V_j) learns only while the filtered speed |s H[p]| exceeds this many
+    stds of its noise (0: always). Holding still, the measured motion is the loop's reaction to
+    its own measurement noise (below the loop's bandwidth the jaw moves by -n while the measured
+    position stays on the reference): an errors-in-variables bias that would slide beta along the
+    hold's curve to the grid's edge. alpha_j (and d_j) learn at every update."""
 
     def __post_init__(self) -> None:
         f = self.forgetting
@@ -598,6 +611,7 @@ class RLSSettings:
             _require_pd("rls.initial_covariance", self.initial_covariance, 2 if self.estimate_damping else 1)
         require_positive("rls.beta_prior_std", self.beta_prior_std)
         require_positive("rls.min_relative_std", self.min_relative_std)
+        require_nonnegative("rls.excitation_threshold", self.excitation_threshold)
 
 
 PROBE_SIGNALS = ("none", "reference", "input")
@@ -724,14 +738,7 @@ def equation_error_std(scenario, settings: RLSSettings) -> float:
     """
     if settings.equation_error_std is not None:
         return max(settings.equation_error_std, settings.min_equation_error_std)
-    dt = scenario.conventions.sample_period
-    Phi, Gamma = filter_matrices(settings.filter_bandwidth, dt)
-    n = int(min(max(20.0 / (settings.filter_bandwidth * dt), 100), 2_000_000))
-    x = Gamma.copy()
-    resp = np.zeros((n, 3))
-    for k in range(n):
-        resp[k] = x
-        x = Phi @ x
+    resp = _impulse_responses(settings.filter_bandwidth, scenario.conventions.sample_period)
     m, d = scenario.belief.mass, scenario.belief.damping
     sw, sp, _ = _noise_levels(scenario)
     h_u = resp[:, 0]
@@ -742,6 +749,27 @@ def equation_error_std(scenario, settings: RLSSettings) -> float:
     # integrated autocorrelation at lag multiples of update_every, of the dominant stream
     ac = _autocorr(h_u if sw**2 * np.sum(h_u**2) >= sp**2 * np.sum(h_p**2) else h_p, settings.update_every)
     return max(math.sqrt(var * ac), settings.min_equation_error_std)
+
+
+def _impulse_responses(bandwidth: float, dt: float) -> np.ndarray:
+    """(n, 3) responses (w, w', w'') of the discretised H to a unit sample held over one period."""
+    Phi, Gamma = filter_matrices(bandwidth, dt)
+    n = int(min(max(20.0 / (bandwidth * dt), 100), 2_000_000))
+    x = Gamma.copy()
+    resp = np.zeros((n, 3))
+    for k in range(n):
+        resp[k] = x
+        x = Phi @ x
+    return resp
+
+
+def excitation_speed(scenario, settings: RLSSettings) -> float:
+    """v_min [m/s]: ``excitation_threshold`` stds of the position noise seen through s H."""
+    _, sp, _ = _noise_levels(scenario)
+    if settings.excitation_threshold == 0.0 or sp == 0.0:
+        return 0.0
+    resp = _impulse_responses(settings.filter_bandwidth, scenario.conventions.sample_period)
+    return settings.excitation_threshold * sp * math.sqrt(float(np.sum(resp[:, 1] ** 2)))
 
 
 def _autocorr(h: np.ndarray, lag: int) -> float:
@@ -777,6 +805,7 @@ def rls_params(scenario, settings: RLSSettings = RLSSettings()) -> tuple[np.ndar
     ep[16:25] = Phi.ravel()
     ep[25:28] = Gamma
     ep[28] = st.filter_bandwidth
+    ep[29] = excitation_speed(scenario, st)
     ep[_R_GRID:] = grid
     s = np.zeros(_R_HEAD + _R_STRIDE * G)
     s[2:5] = (a, b, d)

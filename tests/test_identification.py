@@ -1,0 +1,298 @@
+"""Online identification (issue 10 Sec. 1, 2, 5, 7): the joint EKF, the grid RLS and fldb-adaptive.
+
+Truths we did not write: convergence to the plant's parameters, the chi-square law of the
+EKF's normalised estimation error, the curve alpha (e^{beta p0} - 1) = F0 of the hold, the
+probe's cost from the closed loop's frequency response, and fldb's J with the model known.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from graspsim.cli import main
+from graspsim.controllers import make
+from graspsim.controllers.fldb import deadbeat_coefficients
+from graspsim.controllers.identification import (
+    JointEKFSettings,
+    ProbeSettings,
+    RLSSettings,
+    estimator_arrays,
+    log_covariances,
+    replay,
+)
+from graspsim.errors import ConfigError
+from graspsim.params import TissueParams
+from graspsim.presets import Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+
+SHORT = ReferenceSpec(hold_start=0.5, hold_end=1.0, ramp_down_end=1.5, corner_width=0.1, t_final=2.0)
+LONG_HOLD = ReferenceSpec(hold_start=0.5, hold_end=4.5, ramp_down_end=5.0, corner_width=0.1, t_final=5.0)
+TRUTH = TissueParams(alpha=60.0, beta=15.0)
+MODEL = TissueParams(alpha=25.0, beta=10.0)
+
+
+def _replay(ctrl, r, **kw):
+    ep, s0 = ctrl.estimator_arrays
+    return ep, replay(ep, s0, r.y, r.u_cmd, **kw)
+
+
+def test_ekf_noise_free_with_excitation_converges_to_the_truth():
+    """From alpha 25 N, beta 10 1/m (truth 60, 15), with a 2-mm, 2-Hz probe on the hold's reference.
+
+    The truth is constant, so the parameters' random walk is set small (1e-4 per sqrt(s); the
+    default 0.01 holds the stationary sigma near 6 %). Tolerance from the filter itself: the
+    error of ln alpha and ln beta within 3 of its own final sigma, and that sigma below 1 % (so
+    this is a 3 % test at worst, not a vacuous one; measured: error 2e-5, sigma 1.1e-3).
+    """
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL)
+    ctrl = make("fldb-adaptive", ekf=JointEKFSettings(walk_std=(1e-4, 1e-4, 1e-4)), probe=ProbeSettings(signal="reference", amplitude=2e-3, frequency=2.0, taper=0.1))
+    r = run(ctrl, sc)
+    e = r.controller_info["estimates"]
+    for name, true in (("alpha", TRUTH.alpha), ("beta", TRUTH.beta)):
+        err = abs(math.log(e[name] / true))
+        sig = e["log_sigma"][name]
+        assert sig < 0.01, (name, sig)
+        assert err <= 3 * sig, (name, err, sig)
+
+
+def test_rls_noise_free_converges_within_the_grid_resolution():
+    """The grid RLS without forgetting, from the same wrong model, on the same probed grasp.
+
+    Tolerance from its settings: |ln beta_hat - ln beta| <= h/2, h the grid's step in ln beta
+    (picking the nearest grid point guarantees that; the parabola only refines it), and alpha
+    within kappa h/2, kappa = d ln alpha / d ln beta along the hold's curve
+    alpha (e^{beta p0} - 1) = F0, i.e. beta p0 e^{beta p0} / (e^{beta p0} - 1).
+    """
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL)
+    rls = RLSSettings(forgetting=1.0, grid_points=65)
+    ctrl = make("fldb-adaptive", estimator="rls", rls=rls,
+                probe=ProbeSettings(signal="reference", amplitude=2e-3, frequency=2.0, taper=0.1))
+    r = run(ctrl, sc)
+    e = r.controller_info["estimates"]
+    h = math.log(rls.beta_grid[1] / rls.beta_grid[0]) / (rls.grid_points - 1)
+    x = TRUTH.beta * sc.reference_samples().x1r[int(0.75 / sc.conventions.sample_period)]  # beta p0, mid-hold
+    kappa = x * math.exp(x) / math.expm1(x)
+    assert abs(math.log(e["beta"] / TRUTH.beta)) <= h / 2
+    assert abs(math.log(e["alpha"] / TRUTH.alpha)) <= kappa * h / 2
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "rls"])
+def test_the_hold_observes_only_the_force_at_the_held_position(estimator):
+    """A 4-s hold at 1 %/1 % noise, model = truth: alpha and beta slide along alpha (e^{beta p0} - 1) = F0.
+
+    At the end of the hold the (alpha, beta) correlation is below -0.95 and the estimate's force
+    at p0 is known far better than alpha: sigma(F0)/F0 <= sigma(alpha)/alpha / 5. For the EKF
+    also the large eigenvector of the (ln alpha, ln beta) block lies along the curve's tangent
+    (1, -1/kappa) to |cos| >= 0.99. The estimated F0 is within 1 % of the truth throughout the
+    last second of the hold.
+    """
+    sc = Scenario(reference_spec=LONG_HOLD).with_noise(1.0, 1.0, seed=4)
+    opts = {"estimator": estimator}
+    if estimator == "rls":
+        opts["rls"] = RLSSettings(forgetting=0.999)  # 1-s memory: the ramp is forgotten in the hold
+    ctrl = make("fldb-adaptive", **opts)
+    r = run(ctrl, sc)
+    ep, rep = _replay(ctrl, r, keep_state=estimator == "ekf")
+    p0 = sc.reference_samples().x1r[int(2.5e4)]
+    x = sc.tissue.beta * p0
+    kappa = x * math.exp(x) / math.expm1(x)
+    k_end = int(4.4 / sc.conventions.sample_period)
+    a, b, _ = rep["estimate"][k_end]
+    C = rep["covariance"][k_end]
+    corr = C[0, 1] / math.sqrt(C[0, 0] * C[1, 1])
+    assert corr < -0.95, corr
+    # ln F0 = ln alpha + ln(e^{beta p0} - 1): gradient (1/alpha, kappa/beta) in (alpha, beta)
+    g = np.array([1.0 / a, kappa / b])
+    rel_f0 = math.sqrt(g @ C[:2, :2] @ g)
+    assert rel_f0 <= math.sqrt(C[0, 0]) / a / 5, (rel_f0, math.sqrt(C[0, 0]) / a)
+    ks = slice(int(3.4 / sc.conventions.sample_period), k_end)
+    est = rep["estimate"][ks]
+    f0_hat = est[:, 0] * np.expm1(est[:, 1] * p0)
+    f0 = sc.tissue.alpha * math.expm1(x)
+    assert np.max(np.abs(f0_hat / f0 - 1)) < 0.01
+    if estimator == "ekf":
+        P = log_covariances(rep["raw"][k_end:k_end + 1], ep)[0][2:4, 2:4]
+        w, V = np.linalg.eigh(P)
+        tangent = np.array([1.0, -1.0 / kappa]) / math.hypot(1.0, 1.0 / kappa)
+        assert abs(V[:, -1] @ tangent) >= 0.99
+
+
+def test_ekf_nees_is_chi_square_over_20_seeds():
+    """NEES of (x1, x2, ln alpha, ln beta) over 20 seeds stays inside its chi-square bounds.
+
+    Each seed draws the truth from the filter's prior (ln alpha, ln beta around the liver's with
+    std 0.1) and runs the feedforward (open loop) on a 2-s grasp at 1 %/1 % noise; the filter is
+    told the true noise levels and a constant truth (no random walk). Averaged over M = 20 seeds,
+    M times the NEES is chi-square with 4 M degrees of freedom, at every check time:
+
+    * its two-sided 95 % interval holds at >= 75 % of 20 check times (95 % expected; the times
+      are strongly correlated, the parameters' errors change slowly, so one fluctuation of the
+      20-seed mean spans several consecutive checks: measured 75-80 %);
+    * the mean over the check times lies in the same 95 % interval (its variance is at most a
+      single time's; measured 3.4 against 4);
+    * no check time exceeds the one-sided 99.9 % bound: over-confidence, an EKF's usual failure.
+    """
+    from scipy.stats import chi2
+
+    M, s_prior = 20, 0.1
+    liver = TissueParams()
+    checks = np.linspace(0.1, 2.0, 20, endpoint=False)
+    nees = np.zeros((M, checks.size))
+    for i in range(M):
+        z = np.random.default_rng(1000 + i).standard_normal(2)
+        truth = replace(liver, alpha=liver.alpha * math.exp(s_prior * z[0]), beta=liver.beta * math.exp(s_prior * z[1]))
+        sc = Scenario(reference_spec=SHORT, tissue=truth, model=liver).with_noise(1.0, 1.0, seed=i)
+        r = run(make("feedforward"), sc)
+        st = JointEKFSettings(input_std=0.01 * truth.peak_force, position_std=0.01 * truth.max_position,
+                              velocity_std=0.01 * truth.max_velocity, walk_std=(0.0, 0.0, 0.0),
+                              initial_std=(1e-6, 1e-6, s_prior, s_prior, 0.7))
+        ep, s0 = estimator_arrays("ekf", sc, ekf=st)
+        rep = replay(ep, s0, r.y, r.u_cmd, keep_state=True)
+        ks = np.round(checks / sc.conventions.sample_period).astype(int)
+        P = log_covariances(rep["raw"][ks], ep)
+        zhat = rep["raw"][ks, :4]
+        ztrue = np.column_stack([r.x[ks, 0], r.x[ks, 1], np.full(ks.size, math.log(truth.alpha)),
+                                 np.full(ks.size, math.log(truth.beta))])
+        e = zhat - ztrue
+        nees[i] = np.einsum("ki,kij,kj->k", e, np.linalg.inv(P), e)
+    mean = nees.mean(axis=0)
+    lo, hi = chi2.ppf([0.025, 0.975], 4 * M) / M
+    inside = np.mean((mean >= lo) & (mean <= hi))
+    assert inside >= 0.75, (inside, mean, lo, hi)
+    assert lo <= mean.mean() <= hi, (mean.mean(), lo, hi)
+    assert np.all(mean <= chi2.ppf(0.999, 4 * M) / M), mean
+
+
+def _j_bound(ad, fl, ep, rep, sc):
+    """|J_adaptive - J_fldb| bound from the estimator's transient (see the test's docstring)."""
+    m, d = sc.belief.mass, sc.belief.damping
+    a1, a2, _ = deadbeat_coefficients(0.1)
+    dt = sc.conventions.sample_period
+    est = rep["estimate"]
+    y1 = ad.y[:, 0]
+    dF = est[:, 0] * np.expm1(est[:, 1] * y1) - sc.tissue.alpha * np.expm1(sc.tissue.beta * y1)
+    nF = math.sqrt(np.sum(dF**2) * dt)
+    k_max = float(np.max(sc.tissue.alpha * sc.tissue.beta * np.exp(sc.tissue.beta * ad.x[:, 0])))
+    ne = nF / (m * abs(a1))
+    nv = nF / (m * abs(a2))
+    nu = nF * (3.0 + k_max / (m * abs(a1)) + d / (m * abs(a2)))
+    w = sc.weights
+    c = fl.cost
+    rho = w.rho(sc.tissue)
+
+    def term(q, J, n):
+        return q * (2.0 * math.sqrt(J / q) * n + n * n) if q > 0 else 0.0
+
+    return term(w.position, c.position, ne) + term(w.velocity, c.velocity, nv) + term(rho, c.control, nu)
+
+
+@pytest.mark.parametrize("noise", [0.0, 5.0])
+def test_fldb_adaptive_with_the_true_model_matches_fldb(noise):
+    """Model = truth: fldb-adaptive's J is fldb's within a bound from the estimator's transient.
+
+    The law differs from fldb's only by Delta F_k = F(y1; alpha_k, beta_k) - F(y1; alpha, beta),
+    a force disturbance of the linear deadbeat loop (Eq. 10; second-order terms neglected).
+    Its position and velocity responses are bounded in L2 by the loop's peak gains, 1/(m |a1|)
+    and 1/(m |a2|) (zeta = 0.91 > 1/sqrt 2: no resonance), the command's by
+    3 + k_max/(m |a1|) + d/(m |a2|); and ||a + b||^2 - ||a||^2 <= 2 ||a|| ||b|| + ||b||^2 per term
+    of J. Delta F comes from replaying the estimator over the run. The bound must also be small
+    (< 10 % of J): the estimator's transient itself is tested.
+    """
+    sc = Scenario(reference_spec=SHORT).with_noise(noise, noise, seed=3)
+    ctrl = make("fldb-adaptive")
+    ad = run(ctrl, sc)
+    fl = run(make("fldb"), sc)
+    ep, rep = _replay(ctrl, ad)
+    bound = _j_bound(ad, fl, ep, rep, sc)
+    assert abs(ad.cost.total - fl.cost.total) <= bound
+    assert bound < 0.1 * fl.cost.total, (bound, fl.cost.total)
+
+
+def test_replay_gives_the_estimates_the_law_had():
+    """The replayed estimator ends where the law's in-loop estimator ended (same functions, same inputs)."""
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=2)
+    ctrl = make("fldb-adaptive")
+    r = run(ctrl, sc)
+    _, rep = _replay(ctrl, r)
+    e = r.controller_info["estimates"]
+    # the law's state is after the last prediction, the replay's last row after the last
+    # correction; a prediction leaves the parameters where they are (a random walk's mean).
+    # Both are compiled, from the same inputs: equal to round-off (1e-12 relative)
+    assert e["alpha"] == pytest.approx(rep["estimate"][-1, 0], rel=1e-12)
+    assert e["beta"] == pytest.approx(rep["estimate"][-1, 1], rel=1e-12)
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "rls"])
+def test_fast_path_equals_plain_path(estimator, short):
+    """Both estimators in the law, compiled and in Python: test_runner's round-off bound (1e-12 of scale)."""
+    sc = replace(short, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=11)
+    fast = run(make("fldb-adaptive", estimator=estimator), sc, fast=True)
+    plain = run(make("fldb-adaptive", estimator=estimator), sc, fast=False)
+    rel = 1e-12
+    assert np.max(np.abs(fast.x - plain.x)) <= rel * np.max(np.abs(fast.x))
+    assert np.max(np.abs(fast.u_cmd - plain.u_cmd)) <= rel * np.max(np.abs(fast.u_cmd))
+    assert fast.cost.total == pytest.approx(plain.cost.total, rel=rel)
+
+
+def test_probe_cost_is_the_closed_loops_response_to_it():
+    """A 1-mm, 1-Hz probe on the reference over the hold costs (q1 + q2 w^2) |T(jw)|^2 int probe^2 dt.
+
+    Noise-free, model = truth, so the loop is Eq. 10's T(s) = a3/(s^2 - a2 s - a1) and the jaw
+    follows T * probe away from the task's reference; the control term adds rho |Z(jw) T|^2 int p^2,
+    Z = k - m w^2 + j d w with k the stiffness at the hold; cross terms with fldb's own error
+    (at the ramps' corners, the probe is faded in after them) are small: 5 % tolerance.
+    """
+    sc = Scenario()
+    probe = ProbeSettings(signal="reference", amplitude=1e-3, frequency=1.0)
+    base = run(make("fldb-adaptive"), sc)
+    probed = run(make("fldb-adaptive", probe=probe), sc)
+    a1, a2, a3 = deadbeat_coefficients(0.1)
+    w = 2 * math.pi * probe.frequency
+    T = a3 / (-(w**2) - a2 * 1j * w - a1)
+    dt = sc.conventions.sample_period
+    p = probe.samples(np.arange(sc.n_samples) * dt, sc.reference_spec)
+    ip2 = float(np.sum(p**2) * dt)
+    x0 = sc.reference_samples().x1r[int(5 / dt)]
+    m, d, al, be, _ = sc.tissue.as_array()
+    k = al * be * math.exp(be * x0)
+    Z = k - m * w**2 + 1j * d * w
+    wts = sc.weights
+    expected = (wts.position + wts.velocity * w**2) * abs(T) ** 2 * ip2 + wts.rho(sc.tissue) * abs(Z * T) ** 2 * ip2
+    assert probed.cost.total - base.cost.total == pytest.approx(expected, rel=0.05)
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--set", "rls.forgetting=1.5"], "rls.forgetting"),
+    (["--set", "rls.forgetting=0"], "rls.forgetting"),
+    (["--set", "ekf.initial_covariance=1,2,2,1"], "ekf.initial_covariance"),
+    (["--set", "ekf.initial_std=1e-6,1e-6,0,0.7,0.7"], "ekf.initial_std"),
+    (["--set", "rls.initial_covariance=-1"], "rls.initial_covariance"),
+    (["--set", "estimator=nope"], "estimator"),
+])
+def test_bad_input_exits_2_with_one_line(argv, field, capsys, monkeypatch):
+    """Each refusal is one line naming the option, before any run (the runner is never called)."""
+    import graspsim.runner as runner
+
+    def no_run(*a, **k):
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(runner, "run", no_run)
+    assert main(["run", "--controller", "fldb-adaptive", "--json", *argv]) == 2
+    out = capsys.readouterr()
+    lines = [ln for ln in out.err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and field in lines[0] and "allowed" in lines[0], out.err
+    assert out.out == ""
+
+
+def test_settings_refuse_bad_values_directly():
+    with pytest.raises(ConfigError, match="forgetting factor in"):
+        RLSSettings(forgetting=-0.1)
+    with pytest.raises(ConfigError, match="positive-definite"):
+        JointEKFSettings(estimate_damping=True, initial_covariance=(1, 0, 0, 0, 1, 0, 0, 0, 0))
+    with pytest.raises(ConfigError, match="allowed: one of ekf, rls"):
+        make("fldb-adaptive", estimator="kalman")
