@@ -15,7 +15,7 @@ import sys
 
 from graspsim.errors import ConfigError, GraspsimError
 
-COMMANDS = ("run", "crosscheck", "tune_pid", "reproduce", "map", "mismatch", "mpc_study", "bench", "view")
+COMMANDS = ("run", "crosscheck", "tune_pid", "reproduce", "map", "mismatch", "mpc_study", "bench", "view", "identify")
 
 
 class _Parser(argparse.ArgumentParser):

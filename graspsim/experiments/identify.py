@@ -1,0 +1,180 @@
+"""The identification study (issue 10 Sec. 2): how fast fldb-adaptive's estimator learns the tissue.
+
+For each output/input noise level (the same percentage on both, by default 0, 1 and 5 %) and
+seed, one closed-loop run of ``fldb-adaptive`` on the paper's 20-s grasp, the model wrong
+(``--model-alpha``...), then the estimator replayed over the run
+(:func:`graspsim.controllers.identification.replay`) for its estimate and covariance at every
+sample. Reported per run:
+
+* the convergence time: the first time after which alpha and beta both stay within
+  ``tolerance`` (5 %) of the truth until the end (None: never);
+* whether the truth stays inside the estimator's +-2 sigma band (the fraction of samples);
+* the final estimates with their sigma, and J;
+* with a probe (:class:`~graspsim.controllers.identification.ProbeSettings`), the same run
+  without it: the probe's cost in J, J_probe - J_no_probe, on the same noise.
+
+Figures (:func:`figure`): the estimates of one seed per noise level with their +-2 sigma bands,
+the truth and the tolerance band, the convergence time marked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from graspsim.controllers import make
+from graspsim.controllers.identification import ProbeSettings, replay
+from graspsim.presets import Scenario
+from graspsim.runner import run
+
+
+def convergence_time(t: np.ndarray, estimate: np.ndarray, truth: Sequence[float], tolerance: float) -> float | None:
+    """First time [s] after which every column of ``estimate`` (N, p) stays within ``tolerance`` of ``truth``."""
+    rel = np.abs(estimate / np.asarray(truth, float) - 1.0)
+    bad = np.nonzero(np.any(rel > tolerance, axis=1))[0]
+    if bad.size == 0:
+        return float(t[0])
+    if bad[-1] == estimate.shape[0] - 1:
+        return None
+    return float(t[bad[-1] + 1])
+
+
+def one_run(scenario: Scenario, options: dict[str, Any], *, tolerance: float = 0.05,
+            backend: str = "ode", keep: bool = False) -> dict[str, Any]:
+    """One fldb-adaptive run with its replayed estimator: the record (and the series if ``keep``)."""
+    ctrl = make("fldb-adaptive", **options)
+    r = run(ctrl, scenario, backend=backend)
+    ep, s0 = ctrl.estimator_arrays
+    rep = replay(ep, s0, r.y, r.u_cmd)
+    n = r.u_cmd.shape[0]
+    t = r.t[:n]
+    est = rep["estimate"][:, :2]
+    sig = np.sqrt(np.clip(np.stack([rep["covariance"][:, 0, 0], rep["covariance"][:, 1, 1]], axis=1), 0.0, None))
+    truth = (scenario.tissue.alpha, scenario.tissue.beta)
+    covered = np.mean(np.abs(est - np.asarray(truth)) <= 2.0 * sig, axis=0)
+    out = {
+        "seed": scenario.seed,
+        "J": r.cost.total,
+        "convergence_time_s": convergence_time(t, est, truth, tolerance),
+        "covered_2sigma": {"alpha": float(covered[0]), "beta": float(covered[1])},
+        "final": r.controller_info["estimates"],
+    }
+    if keep:
+        out["series"] = {"t": t, "estimate": est, "sigma": sig, "x1": r.x[:n, 0], "x1r": r.x_ref[:n, 0]}
+    return out
+
+
+def study(scenario: Scenario, *, estimator: str = "ekf", noise_levels: Sequence[float] = (0.0, 1.0, 5.0),
+          seeds: Sequence[int] = (0, 1, 2), probe: ProbeSettings = ProbeSettings(), tolerance: float = 0.05,
+          options: dict[str, Any] | None = None, backend: str = "ode") -> dict[str, Any]:
+    """Every run of the study: ``{"config", "levels": [{noise, runs, median_convergence_s, ...}], "series"}``.
+
+    ``series`` holds the first seed's estimates per noise level, for :func:`figure`.
+    """
+    opts = dict(options or {})
+    opts["estimator"] = estimator
+    probed = probe.signal != "none" and probe.amplitude > 0
+    levels = []
+    series = {}
+    for lvl in noise_levels:
+        runs = []
+        for i, seed in enumerate(seeds):
+            sc = scenario.with_noise(lvl, lvl, seed=seed)
+            rec = one_run(sc, {**opts, "probe": probe}, tolerance=tolerance, backend=backend, keep=i == 0)
+            if probed:
+                base = one_run(sc, opts, tolerance=tolerance, backend=backend)
+                rec["J_without_probe"] = base["J"]
+                rec["probe_cost_J"] = rec["J"] - base["J"]
+                rec["convergence_time_without_probe_s"] = base["convergence_time_s"]
+            if i == 0:
+                series[lvl] = rec.pop("series")
+            runs.append(rec)
+        times = [r["convergence_time_s"] for r in runs]
+        done = [x for x in times if x is not None]
+        levels.append({
+            "noise_pct": lvl,
+            "runs": runs,
+            "converged": len(done),
+            "median_convergence_s": float(np.median(done)) if len(done) == len(times) else None,
+            "max_convergence_s": max(done) if len(done) == len(times) else None,
+            "mean_J": float(np.mean([r["J"] for r in runs])),
+            **({"mean_probe_cost_J": float(np.mean([r["probe_cost_J"] for r in runs]))} if probed else {}),
+        })
+    config = {"scenario": scenario.as_dict(), "estimator": estimator, "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
+              "probe": asdict(probe), "noise_levels": list(noise_levels), "seeds": list(seeds),
+              "tolerance": tolerance, "backend": backend}
+    return {"config": config, "levels": levels, "series": series}
+
+
+def figure(result: dict[str, Any], path: str | Path) -> None:
+    """Estimates of alpha and beta with +-2 sigma bands, the truth and the tolerance band, per noise level."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = result["config"]
+    tis = cfg["scenario"]["tissue"]
+    truth = (tis["alpha"], tis["beta"])
+    tol = cfg["tolerance"]
+    levels = result["levels"]
+    fig, axes = plt.subplots(len(levels), 2, figsize=(11, 2.6 * len(levels)), sharex=True, squeeze=False)
+    for row, lvl in enumerate(levels):
+        s = result["series"][lvl["noise_pct"]]
+        t = s["t"]
+        step = max(1, t.size // 4000)
+        tc = lvl["runs"][0]["convergence_time_s"]
+        for col, (name, unit) in enumerate((("alpha", "N"), ("beta", "1/m"))):
+            ax = axes[row, col]
+            e = s["estimate"][::step, col]
+            sg = s["sigma"][::step, col]
+            ax.fill_between(t[::step], e - 2 * sg, e + 2 * sg, color="C0", alpha=0.25, lw=0, label="±2σ")
+            ax.plot(t[::step], e, color="C0", lw=1.2, label=f"{cfg['estimator']} estimate")
+            ax.axhline(truth[col], color="k", lw=1, label="truth")
+            ax.axhspan(truth[col] * (1 - tol), truth[col] * (1 + tol), color="0.6", alpha=0.25, lw=0,
+                       label=f"±{tol:.0%}")
+            if tc is not None:
+                ax.axvline(tc, color="C3", ls="--", lw=1, label=f"within {tol:.0%} from {tc:.2f} s")
+            lo = min(truth[col] * 0.3, float(np.min(e)))
+            hi = max(truth[col] * 1.7, float(np.max(e)))
+            ax.set_ylim(max(0.0, lo), hi)
+            ax.set_ylabel(f"{name} [{unit}]")
+            ax.set_title(f"noise {lvl['noise_pct']:g} % in / {lvl['noise_pct']:g} % out, seed {lvl['runs'][0]['seed']}",
+                         fontsize=9)
+            if row == 0:
+                ax.legend(fontsize=7, loc="upper right")
+            tw = ax.twinx()
+            tw.plot(t[::step], 1e3 * s["x1r"][::step], color="0.5", lw=0.6, ls=":")
+            tw.set_ylabel("x1r [mm]", fontsize=7, color="0.5")
+            tw.tick_params(labelsize=7, colors="0.5")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def summary_lines(result: dict[str, Any]) -> list[str]:
+    """A short table: per noise level, convergence times, 2-sigma coverage, J and the probe's cost."""
+    cfg = result["config"]
+    lines = [f"fldb-adaptive with the {cfg['estimator']} estimator; within {cfg['tolerance']:.0%} of the truth "
+             f"(alpha {cfg['scenario']['tissue']['alpha']:g}, beta {cfg['scenario']['tissue']['beta']:g}) from:",
+             "noise %  seeds converged  t_conv median / max [s]   2σ coverage a/b   mean J      probe ΔJ"]
+    for lvl in result["levels"]:
+        cov = np.mean([[r["covered_2sigma"]["alpha"], r["covered_2sigma"]["beta"]] for r in lvl["runs"]], axis=0)
+        med = "never" if lvl["median_convergence_s"] is None else f"{lvl['median_convergence_s']:.3f} / {lvl['max_convergence_s']:.3f}"
+        pc = f"{lvl['mean_probe_cost_J']:.3e}" if "mean_probe_cost_J" in lvl else "-"
+        lines.append(f"{lvl['noise_pct']:7g}  {lvl['converged']:>2d}/{len(lvl['runs']):<2d}          {med:<24s}  "
+                     f"{cov[0]:.2f} / {cov[1]:.2f}       {lvl['mean_J']:.3e}  {pc}")
+    return lines
+
+
+def jsonable(result: dict[str, Any]) -> dict[str, Any]:
+    """The result without the series (arrays), for results.json."""
+    return {k: v for k, v in result.items() if k != "series"}
+
+
+__all__ = ["convergence_time", "one_run", "study", "figure", "summary_lines", "jsonable"]
