@@ -296,3 +296,28 @@ def test_settings_refuse_bad_values_directly():
         JointEKFSettings(estimate_damping=True, initial_covariance=(1, 0, 0, 0, 1, 0, 0, 0, 0))
     with pytest.raises(ConfigError, match="allowed: one of ekf, rls"):
         make("fldb-adaptive", estimator="kalman")
+
+
+def test_recording_has_the_estimates_bands_and_truth(tmp_path):
+    """The rerun recording of an fldb-adaptive run: alpha, beta, +-2 sigma and the truth on the timeline.
+
+    The logged estimate is the replayed estimator's (exactly: the same compiled replay), at every
+    stride-th sample; the layout gets the two panels.
+    """
+    from graspsim.viz import recording
+
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL).with_noise(1.0, 1.0, seed=5)
+    ctrl = make("fldb-adaptive")
+    r = run(ctrl, sc)
+    path = recording.save_rollouts(tmp_path / "a.rrd", {("c", "fldb-adaptive"): r}, stride=10)
+    t, a = recording.read_series(path, "/c/fldb-adaptive/tissue/alpha")
+    _, lo = recording.read_series(path, "/c/fldb-adaptive/tissue/alpha_low")
+    _, true = recording.read_series(path, "/c/fldb-adaptive/tissue/beta_true")
+    _, rep = _replay(ctrl, r)
+    np.testing.assert_array_equal(a, rep["estimate"][::10, 0])
+    np.testing.assert_allclose(a - lo, 2 * np.sqrt(rep["covariance"][::10, 0, 0]), rtol=1e-12)
+    assert np.all(true == TRUTH.beta) and t.shape == a.shape
+    (entry,) = recording.runs_in(path)
+    assert entry.tissue_estimate
+    names = [p.name for col in recording.layout([entry])["c"] for p in col]
+    assert "fldb-adaptive: estimate of beta +-2 sigma [1/m]" in names

@@ -92,6 +92,8 @@ def _fingerprint(name: str, scenario: Scenario, **options) -> dict[str, np.ndarr
 
 MODEL_BASED = [
     ("fldb", {}),
+    ("fldb-adaptive", {}),
+    ("fldb-adaptive", {"estimator": "rls"}),
     ("feedforward", {}),
     ("pid", {}),
     ("olopt", {"control_interval": 0.1, "tol": 1e-8}),

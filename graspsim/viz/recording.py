@@ -32,7 +32,10 @@ A controller that re-plans (MPC, :meth:`Controller.trace`) adds its plans:
 =============================  =======================================================
 
 and, if it estimates the state with the EKF, the filter's estimate x_hat_{k|k} at every
-sample with its +-2 sigma band, ``estimate/{position,velocity}[_low,_high]`` [m, m/s]. The
+sample with its +-2 sigma band, ``estimate/{position,velocity}[_low,_high]`` [m, m/s]. An adaptive
+controller (``fldb-adaptive``) adds what it learns of the tissue, ``tissue/{alpha,beta}`` with
+``_low``/``_high`` (+-2 sigma) and ``_true`` (the plant's value) [N, 1/m], replayed by the
+estimator's own functions (:func:`~controllers.identification.replay`). The
 estimate is replayed from the recorded measurements and commands by the filter's own
 functions (:func:`~controllers.estimators.filter_record`): the same numbers the loop had.
 
@@ -92,6 +95,14 @@ _STYLE = {  # entity leaf -> (legend name, RGB, line width)
     "estimate/velocity": ("estimate x2", (150, 40, 160), 1.5),
     "estimate/velocity_low": ("x2 - 2 sigma", (200, 150, 210), 0.75),
     "estimate/velocity_high": ("x2 + 2 sigma", (200, 150, 210), 0.75),
+    "tissue/alpha": ("estimate alpha", (200, 60, 40), 1.5),
+    "tissue/alpha_low": ("alpha - 2 sigma", (230, 160, 150), 0.75),
+    "tissue/alpha_high": ("alpha + 2 sigma", (230, 160, 150), 0.75),
+    "tissue/alpha_true": ("true alpha", (40, 40, 40), 1.0),
+    "tissue/beta": ("estimate beta", (200, 60, 40), 1.5),
+    "tissue/beta_low": ("beta - 2 sigma", (230, 160, 150), 0.75),
+    "tissue/beta_high": ("beta + 2 sigma", (230, 160, 150), 0.75),
+    "tissue/beta_true": ("true beta", (40, 40, 40), 1.0),
 }
 
 
@@ -106,6 +117,8 @@ class RunEntry:
     estimate: bool = False
     plan_extent: tuple[float, float] = (100.0, 50.0)
     """Largest (time ahead, position) of the plan view in its units: where its camera looks."""
+    tissue_estimate: bool = False
+    """The run has an online estimate of the tissue (``tissue/alpha``, ``tissue/beta``)."""
 
     @property
     def base(self) -> str:
@@ -150,6 +163,10 @@ def layout(runs: Sequence[RunEntry]) -> dict[str, list[list[Panel]]]:
                 col.append(Panel("timeseries", f"{who}: estimate of x2 +-2 sigma [m/s]", b,
                                  (f"{b}/velocity", f"{b}/estimate/velocity",
                                   f"{b}/estimate/velocity_low", f"{b}/estimate/velocity_high")))
+            if r.tissue_estimate:
+                for name, unit in (("alpha", "N"), ("beta", "1/m")):
+                    col.append(Panel("timeseries", f"{who}: estimate of {name} +-2 sigma [{unit}]", b,
+                                     tuple(f"{b}/tissue/{name}{x}" for x in ("", "_low", "_high", "_true"))))
             if r.plans:
                 col.append(Panel("spatial3d", f"{who}: plan at the cursor (x: time ahead [10 ms], z: x1 [mm])",
                                  f"{b}/plan", tuple(f"{b}/plan/{n}" for n in ("trajectory", "actual", "reference", "now")),
@@ -206,7 +223,8 @@ def runs_in(path: str | Path) -> list[RunEntry]:
         if len(parts) == 3 and parts[2] == "position":
             base = f"/{parts[0]}/{parts[1]}"
             out.append(RunEntry(parts[0], parts[1], plans=f"{base}/plan/trajectory" in paths,
-                                estimate=f"{base}/estimate/position" in paths))
+                                estimate=f"{base}/estimate/position" in paths,
+                                tissue_estimate=f"{base}/tissue/alpha" in paths))
     return out
 
 
@@ -266,6 +284,9 @@ class Recorder:
                     (f"estimate/{name}_low", t_in, (xs[:, i] - band)[::stride]),
                     (f"estimate/{name}_high", t_in, (xs[:, i] + band)[::stride]),
                 ]
+        has_tissue = "estimator_params" in trace
+        if has_tissue:
+            series += _tissue_series(rollout, trace, t_in, stride)
         for name, t, v in series:
             self._scalars(f"{base}/{name}", t, v)
         has_plans = "plan_state" in trace and len(trace["plan_state"]) > 0
@@ -280,7 +301,7 @@ class Recorder:
         self.rec.log(f"{base}/config", rr.TextDocument(json.dumps(rollout.config, indent=1, default=_plain),
                                                       media_type="text/plain"), static=True)
         self.runs.append(RunEntry(_clean(condition), _clean(controller), plans=has_plans, estimate=has_estimate,
-                                  plan_extent=extent))
+                                  plan_extent=extent, tissue_estimate=has_tissue))
 
     def _scalars(self, entity: str, t: np.ndarray, v: np.ndarray) -> None:
         self.rec.send_columns(
@@ -400,6 +421,22 @@ def running_cost(rollout) -> dict[str, np.ndarray]:
         sample_period=float(conv["sample_period"]), weights=CostWeights(**sc["weights"]),
         tissue=TissueParams(**sc["tissue"]),
     )
+
+
+def _tissue_series(rollout, trace, t_in, stride) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """An adaptive controller's alpha and beta with +-2 sigma and the truth, per logged sample."""
+    from graspsim.controllers.identification import replay
+
+    rep = replay(trace["estimator_params"], trace["estimator_initial"], rollout.y, rollout.u_cmd)
+    truth = rollout.config["scenario"]["tissue"]
+    out = []
+    for i, name in enumerate(("alpha", "beta")):
+        e = rep["estimate"][:, i]
+        band = 2.0 * np.sqrt(np.maximum(rep["covariance"][:, i, i], 0.0))
+        out += [(f"tissue/{name}", t_in, e[::stride]), (f"tissue/{name}_low", t_in, (e - band)[::stride]),
+                (f"tissue/{name}_high", t_in, (e + band)[::stride]),
+                (f"tissue/{name}_true", t_in, np.full(t_in.shape, float(truth[name])))]
+    return out
 
 
 def estimates(rollout) -> tuple[np.ndarray, np.ndarray]:
