@@ -180,9 +180,76 @@ def joint_ekf_correct(ep, s, y1, y2):
 
 
 @register_jitable
+def _ekf_predict4(ep, s, u):
+    """:func:`joint_ekf_predict` for z = (x1, x2, ln alpha, ln beta), on scalars (the same algebra).
+
+    With F = [[F_xx, F_xt], [0, I]]: P'_tt = P_tt, P'_xt = rows 0, 1 of F P, P'_xx = (F P) F^T.
+    """
+    m, dt, umax = ep[1], ep[3], ep[4]
+    ua = min(max(u, -umax), umax)
+    x1, x2 = s[0], s[1]
+    a = np.exp(s[2])
+    b = np.exp(s[3])
+    d = ep[2]
+    e = np.exp(b * x1)
+    im = 1.0 / m
+    A0 = -a * b * e * im
+    A1 = -d * im
+    A2 = -a * (e - 1.0) * im
+    A3 = -a * b * x1 * e * im
+    h2 = 0.5 * dt * dt
+    f00 = 1.0 + h2 * A0
+    f01 = dt + h2 * A1
+    f02 = h2 * A2
+    f03 = h2 * A3
+    f10 = dt * A0 + h2 * A1 * A0
+    f11 = 1.0 + dt * A1 + h2 * (A0 + A1 * A1)
+    f12 = dt * A2 + h2 * A1 * A2
+    f13 = dt * A3 + h2 * A1 * A3
+    N = NMAX
+    p00, p01, p02, p03 = s[_P], s[_P + 1], s[_P + 2], s[_P + 3]
+    p11, p12, p13 = s[_P + N + 1], s[_P + N + 2], s[_P + N + 3]
+    p22, p23, p33 = s[_P + 2 * N + 2], s[_P + 2 * N + 3], s[_P + 3 * N + 3]
+    m00 = f00 * p00 + f01 * p01 + f02 * p02 + f03 * p03
+    m01 = f00 * p01 + f01 * p11 + f02 * p12 + f03 * p13
+    m02 = f00 * p02 + f01 * p12 + f02 * p22 + f03 * p23
+    m03 = f00 * p03 + f01 * p13 + f02 * p23 + f03 * p33
+    m10 = f10 * p00 + f11 * p01 + f12 * p02 + f13 * p03
+    m11 = f10 * p01 + f11 * p11 + f12 * p12 + f13 * p13
+    m12 = f10 * p02 + f11 * p12 + f12 * p22 + f13 * p23
+    m13 = f10 * p03 + f11 * p13 + f12 * p23 + f13 * p33
+    g1 = h2 * im
+    g2 = dt * im
+    qw = ep[8]
+    q00 = m00 * f00 + m01 * f01 + m02 * f02 + m03 * f03 + qw * g1 * g1
+    q01 = m00 * f10 + m01 * f11 + m02 * f12 + m03 * f13 + qw * g1 * g2
+    q11 = m10 * f10 + m11 * f11 + m12 * f12 + m13 * f13 + qw * g2 * g2
+    s[_P] = q00
+    s[_P + 1] = q01
+    s[_P + N] = q01
+    s[_P + N + 1] = q11
+    s[_P + 2] = m02
+    s[_P + 2 * N] = m02
+    s[_P + 3] = m03
+    s[_P + 3 * N] = m03
+    s[_P + N + 2] = m12
+    s[_P + 2 * N + 1] = m12
+    s[_P + N + 3] = m13
+    s[_P + 3 * N + 1] = m13
+    s[_P + 2 * N + 2] = p22 + ep[12] * dt
+    s[_P + 3 * N + 3] = p33 + ep[13] * dt
+    x1n, x2n = rk4_step(x1, x2, ua, dt, m, d, a, b)
+    s[0] = x1n
+    s[1] = x2n
+
+
+@register_jitable
 def joint_ekf_predict(ep, s, u):
     """Predict z and P over one sample under the commanded force ``u`` [N] (limited to the actuator's)."""
     n = 2 + int(ep[7])
+    if n == 4:
+        _ekf_predict4(ep, s, u)
+        return
     m, dt, umax = ep[1], ep[3], ep[4]
     ua = min(max(u, -umax), umax)
     x1, x2 = s[0], s[1]

@@ -321,3 +321,31 @@ def test_recording_has_the_estimates_bands_and_truth(tmp_path):
     assert entry.tissue_estimate
     names = [p.name for col in recording.layout([entry])["c"] for p in col]
     assert "fldb-adaptive: estimate of beta +-2 sigma [1/m]" in names
+
+
+def test_the_4_state_predict_is_the_general_one():
+    """The scalar 4-state covariance step equals the general n-state loop (run with a 5th, inert state).
+
+    With ln d = ln d_model and a zero 5th row and column of P, the general 5-state step's 4x4
+    block is the 4-state step exactly in algebra (the 5th state's walk only adds to P[4, 4]);
+    round-off bound 1e-12 of the entries' scale.
+    """
+    from graspsim.controllers.identification import NMAX, _P, joint_ekf_predict
+
+    sc = Scenario(tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0)
+    ep4, s4 = estimator_arrays("ekf", sc)
+    ep5, s5 = estimator_arrays("ekf", sc, ekf=JointEKFSettings(estimate_damping=True))
+    rng = np.random.default_rng(0)
+    L = rng.standard_normal((4, 4)) * np.array([1e-3, 1e-2, 0.1, 0.1])
+    P = np.zeros((NMAX, NMAX))
+    P[:4, :4] = L @ L.T
+    for s in (s4, s5):
+        s[:4] = (0.03, -0.02, math.log(40.0), math.log(12.0))
+        s[_P:_P + NMAX * NMAX] = P.ravel()
+    s5[4] = math.log(ep5[2])
+    joint_ekf_predict(ep4, s4, 17.0)
+    joint_ekf_predict(ep5, s5, 17.0)
+    P4 = s4[_P:_P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
+    P5 = s5[_P:_P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
+    np.testing.assert_allclose(P4, P5, rtol=0, atol=1e-12 * np.max(np.abs(P4)))
+    np.testing.assert_allclose(s4[:4], s5[:4], rtol=1e-14)
