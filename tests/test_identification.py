@@ -123,6 +123,17 @@ def test_the_hold_observes_only_the_force_at_the_held_position(estimator):
 
 
 def test_ekf_nees_is_chi_square_over_20_seeds():
+    _check_nees(20)
+
+
+@pytest.mark.slow
+def test_ekf_nees_is_chi_square_over_100_seeds():
+    """The same over 100 seeds (the 95 % interval is then 4 +- 0.55; measured mean 3.7: the x1
+    component is conservative in the hold, 0.6-0.7 of its chi-square mean, the others 0.9-1.1)."""
+    _check_nees(100)
+
+
+def _check_nees(M: int) -> None:
     """NEES of (x1, x2, ln alpha, ln beta) over 20 seeds stays inside its chi-square bounds.
 
     Each seed draws the truth from the filter's prior (ln alpha, ln beta around the liver's with
@@ -139,7 +150,7 @@ def test_ekf_nees_is_chi_square_over_20_seeds():
     """
     from scipy.stats import chi2
 
-    M, s_prior = 20, 0.1
+    s_prior = 0.1
     liver = TissueParams()
     checks = np.linspace(0.1, 2.0, 20, endpoint=False)
     nees = np.zeros((M, checks.size))
