@@ -171,7 +171,7 @@ def joint_ekf_correct(ep, s, y1, y2):
     """Correct z and P with the measured position ``y1`` [m] (and velocity ``y2`` [m/s] if used)."""
     n = 2 + int(ep[7])
     _ekf_scalar_update(s, n, 0, y1, ep[9])
-    if ep[11] > 0.5 and y2 == y2:
+    if ep[11] > 0.5 and not np.isnan(y2):
         _ekf_scalar_update(s, n, 1, y2, ep[10])
     for i in range(2, n):
         lo = ep[15 + 2 * (i - 2)]
@@ -391,8 +391,7 @@ def _rls_update(ep, s):
             paa *= f
             pad *= f
             pdd *= f
-        if paa < ep[14]:
-            paa = ep[14]
+        paa = max(paa, ep[14])
         if est_d and pdd < ep[15]:
             pdd = ep[15]
         s[b + 5] = paa

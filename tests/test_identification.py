@@ -117,7 +117,7 @@ def test_the_hold_observes_only_the_force_at_the_held_position(estimator):
     assert np.max(np.abs(f0_hat / f0 - 1)) < 0.01
     if estimator == "ekf":
         P = log_covariances(rep["raw"][k_end:k_end + 1], ep)[0][2:4, 2:4]
-        w, V = np.linalg.eigh(P)
+        _, V = np.linalg.eigh(P)
         tangent = np.array([1.0, -1.0 / kappa]) / math.hypot(1.0, 1.0 / kappa)
         assert abs(V[:, -1] @ tangent) >= 0.99
 
@@ -287,7 +287,7 @@ def test_probe_cost_is_the_closed_loops_response_to_it():
 ])
 def test_bad_input_exits_2_with_one_line(argv, field, capsys, monkeypatch):
     """Each refusal is one line naming the option, before any run (the runner is never called)."""
-    import graspsim.runner as runner
+    from graspsim import runner
 
     def no_run(*a, **k):
         raise AssertionError("a run started")

@@ -19,9 +19,10 @@ the truth and the tolerance band, the convergence time marked.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -177,4 +178,4 @@ def jsonable(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k != "series"}
 
 
-__all__ = ["convergence_time", "one_run", "study", "figure", "summary_lines", "jsonable"]
+__all__ = ["convergence_time", "figure", "jsonable", "one_run", "study", "summary_lines"]
