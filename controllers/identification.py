@@ -72,10 +72,10 @@ Why this form and not a Taylor series of e^{beta p} (linear in alpha beta^k / k!
 must be truncated where beta p reaches 1.1 (the peak force), and the least-squares fit then
 folds the missing terms into the kept ones, a bias in beta of several per cent that no amount
 of data removes; the grid is exact at its points and its resolution is a setting.
-Excitation gate: V_j learns only while the filtered speed |s H[p]| is above the noise
+Excitation gates: V_j learns only while the filtered speed |s H[p]| is above the noise
 (``excitation_threshold``), because holding still the measured motion is the loop's reaction to
 its own measurement noise, which biases the profile (errors in variables); alpha_j, d_j learn
-always. Covariance management: forgetting in (0, 1]; P is kept between a floor (``min_relative_std``:
+while the regressor H[e^{beta_j p} - 1] is above its noise (not at rest, where it is noise). Covariance management: forgetting in (0, 1]; P is kept between a floor (``min_relative_std``:
 never collapses, the estimator stays alert) and its prior (trace(P) <= trace(P_0): never winds
 up when nothing excites, as during the hold).
 
@@ -128,8 +128,9 @@ EKF_STATE = 80
 EKF_PARAMS = 21
 
 # -- grid RLS: params[8:] = lambda_f, sigma_e^2, update_every, G, s_beta^2, trace(P0), Paa_min,
-#    Pdd_min, Phi (3x3), Gamma (3), lambda (filter), v_min (excitation gate), ln beta_j (G)
-_R_GRID = 30
+#    Pdd_min, Phi (3x3), Gamma (3), lambda (filter), v_min (excitation gate), c_phi (regressor
+#    gate: phi_j must exceed c_phi beta_j), ln beta_j (G)
+_R_GRID = 31
 _R_HEAD = 20
 _R_STRIDE = 9
 """State of the RLS: [0] samples seen, [1] last position, [2:5] alpha, beta, d estimates,
@@ -359,6 +360,8 @@ def _rls_update(ep, s):
     for j in range(G):
         b = _R_HEAD + _R_STRIDE * j
         phi = s[b]
+        if abs(phi) < ep[30] * np.exp(ep[_R_GRID + j]):
+            continue  # at rest the regressor is noise: nothing to learn, nothing to forget
         paa = s[b + 5] / lam
         pad = s[b + 6] / lam
         pdd = s[b + 7] / lam
@@ -649,7 +652,8 @@ class RLSSettings:
     stds of its noise (0: always). Holding still, the measured motion is the loop's reaction to
     its own measurement noise (below the loop's bandwidth the jaw moves by -n while the measured
     position stays on the reference): an errors-in-variables bias that would slide beta along the
-    hold's curve to the grid's edge. alpha_j (and d_j) learn at every update."""
+    hold's curve to the grid's edge. alpha_j (and d_j) learn while |H[e^{beta_j p} - 1]| exceeds this
+    many stds of the position noise in it (beta_j sigma_p through H): at rest it is noise."""
 
     def __post_init__(self) -> None:
         f = self.forgetting
@@ -809,12 +813,14 @@ def equation_error_std(scenario, settings: RLSSettings) -> float:
     sw, sp, _ = _noise_levels(scenario)
     h_u = resp[:, 0]
     h_p = m * resp[:, 2] + (0.0 if settings.estimate_damping else d * resp[:, 1])
-    var = sw**2 * np.sum(h_u**2) + sp**2 * np.sum(h_p**2)
+    # per stream: variance times its integrated autocorrelation at lag multiples of update_every
+    # (the input noise through the low-pass H is correlated over many updates; the position noise
+    # through the band-pass m s^2 H sums to about zero over lags, floored at its own variance)
+    var = (sw**2 * np.sum(h_u**2) * _autocorr(h_u, settings.update_every)
+           + sp**2 * np.sum(h_p**2) * _autocorr(h_p, settings.update_every))
     if var <= 0.0:
         return settings.min_equation_error_std
-    # integrated autocorrelation at lag multiples of update_every, of the dominant stream
-    ac = _autocorr(h_u if sw**2 * np.sum(h_u**2) >= sp**2 * np.sum(h_p**2) else h_p, settings.update_every)
-    return max(math.sqrt(var * ac), settings.min_equation_error_std)
+    return max(math.sqrt(var), settings.min_equation_error_std)
 
 
 def _impulse_responses(bandwidth: float, dt: float) -> np.ndarray:
@@ -836,6 +842,16 @@ def excitation_speed(scenario, settings: RLSSettings) -> float:
         return 0.0
     resp = _impulse_responses(settings.filter_bandwidth, scenario.conventions.sample_period)
     return settings.excitation_threshold * sp * math.sqrt(float(np.sum(resp[:, 1] ** 2)))
+
+
+def regressor_floor(scenario, settings: RLSSettings) -> float:
+    """c_phi [m]: ``excitation_threshold`` stds of the position noise through H; phi_j = H[e^{beta_j p} - 1]
+    learns only above c_phi beta_j (the noise's size in it near p = 0)."""
+    _, sp, _ = _noise_levels(scenario)
+    if settings.excitation_threshold == 0.0 or sp == 0.0:
+        return 0.0
+    resp = _impulse_responses(settings.filter_bandwidth, scenario.conventions.sample_period)
+    return settings.excitation_threshold * sp * math.sqrt(float(np.sum(resp[:, 0] ** 2)))
 
 
 def _autocorr(h: np.ndarray, lag: int) -> float:
@@ -872,6 +888,7 @@ def rls_params(scenario, settings: RLSSettings = RLSSettings()) -> tuple[np.ndar
     ep[25:28] = Gamma
     ep[28] = st.filter_bandwidth
     ep[29] = excitation_speed(scenario, st)
+    ep[30] = regressor_floor(scenario, st)
     ep[_R_GRID:] = grid
     s = np.zeros(_R_HEAD + _R_STRIDE * G)
     s[2:5] = (a, b, d)
