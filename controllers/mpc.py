@@ -24,9 +24,9 @@ collocation point 1.53 / 1.65 ms.
 
 The solver is built once per structure and each solve is warm-started from the
 previous solution shifted by t_a (primal and dual). Every solve is recorded
-(``info()["solves"]``: time, wall time, iterations, status, objective, x0; ``plans``: the
-whole planned force of each; :meth:`MPC.trace`: the planned state trajectories too, for a
-recording), and :meth:`MPC.resolve` solves a recorded problem again
+(``info()["solves"]``: time, wall time, iterations, status, objective, x0); the whole planned
+force (``plans``) and state trajectory (:meth:`MPC.trace`, for a recording) of every solve up
+to a budget (:data:`PLAN_STATE_VALUES`), then of every 2nd, 4th... (``plan_index``), and :meth:`MPC.resolve` solves a recorded problem again
 cold with another solver (the check against cold IPOPT in the tests and the benchmark).
 
 Solver (``solver``, default ``"fatrop"``). Measured on the paper's problem (t_p = 1 s,
@@ -88,7 +88,7 @@ import numpy as np
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
-from graspsim.controllers.rti import HESSIANS, rti_solver
+from graspsim.controllers.rti import HESSIANS, QP_SOLVERS, rti_solver
 from graspsim.controllers.transcription import (
     SOLVERS,
     ReferenceWindow,
@@ -103,7 +103,8 @@ from graspsim.errors import ConfigError, require_choice, require_nonnegative, re
 ESTIMATORS = ("measurement", "ekf")
 PLAN_STATE_VALUES = 1_500_000
 """Budget of the planned state trajectories kept per run, in float64 values (12 MB): at most
-``PLAN_STATE_VALUES // (3 (K+1))`` plans (every plan of a 20-s run re-planning every 10 ms)."""
+``PLAN_STATE_VALUES // (3 (K+1))`` plans (every plan of a 20-s run re-planning every 10 ms).
+The planned forces (:attr:`MPC.plans`) are kept for the same solves."""
 WARM_STARTS = ("primal_dual", "primal", "none")
 MODES = ("converged", "rti")
 
@@ -144,6 +145,8 @@ class MPC(Controller):
         rti_hessian: the RTI's Hessian, ``"gauss_newton"`` or ``"exact"`` (:data:`controllers.rti.HESSIANS`).
         rti_fallback: in ``"rti"`` mode, solve a re-plan whose QP fails to convergence instead of
             stopping the run with a SolverError (counted in ``info()["rti_fallbacks"]``).
+        rti_qp_solver: the RTI's QP solver on the condensed QP, ``"riccati"`` (default; HPIPM once
+            an input limit is set) or ``"hpipm"`` (:data:`controllers.rti.QP_SOLVERS`).
     """
 
     has_compiled = True
@@ -169,6 +172,7 @@ class MPC(Controller):
         mode: str = "converged",
         rti_hessian: str = "gauss_newton",
         rti_fallback: bool = True,
+        rti_qp_solver: str = "riccati",
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
         require_positive("applied_horizon", applied_horizon)
@@ -184,6 +188,7 @@ class MPC(Controller):
         require_choice("solver", solver, SOLVERS)
         require_choice("mode", mode, MODES)
         require_choice("rti_hessian", rti_hessian, HESSIANS)
+        require_choice("rti_qp_solver", rti_qp_solver, QP_SOLVERS)
         if mode == "rti" and warm_start == "none":
             raise ConfigError("warm_start", warm_start, "allowed: 'primal_dual' or 'primal' in mode 'rti' "
                               "(each RTI step linearises at the previous solution)")
@@ -199,6 +204,7 @@ class MPC(Controller):
         self.mode = mode
         self.rti_hessian = rti_hessian
         self.rti_fallback = bool(rti_fallback)
+        self.rti_qp_solver = rti_qp_solver
         self.transcription = TranscriptionOptions(
             control_interval=control_interval, control=control, feedforward=feedforward,
             degree=degree, scheme=scheme, terminal="free",
@@ -214,7 +220,11 @@ class MPC(Controller):
         self._cold = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False})
         self.solves: list[dict] = []
         self.plans: list[np.ndarray] = []
-        """The planned force at the collocation points (K, d) of each solve, beside ``solves`` [N]."""
+        """The planned force at the collocation points (K, d) [N] of the solves ``plan_index``: every
+        solve while they fit :data:`PLAN_STATE_VALUES` (then ``plans[i]`` is solve ``i``'s), then
+        every ``2^m``-th, as :attr:`plan_states`."""
+        self.plan_index: list[int] = []
+        """Index in ``solves`` of each of :attr:`plans`."""
         self.plan_states: list[tuple[int, np.ndarray]] = []
         """(solve index, (t [s], x1 [m], x2 [m/s]) at the K+1 mesh times (K+1, 3)) of every
         ``_plan_state_every``-th solve, within :data:`PLAN_STATE_VALUES` (thinned by halves)."""
@@ -253,7 +263,8 @@ class MPC(Controller):
             problem(scenario.belief, scenario.task_weights, self.n_intervals, self._cold)
             if self.transcription.warm_start else self._problem
         )
-        self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback)
+        self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback,
+                                qp_solver=self.rti_qp_solver)
                      if self.mode == "rti" else None)
         # the reference at every collocation point of the run (and a horizon beyond), once per
         # reset and phase: a re-plan at sample k reads rows k//per .. k//per + K - 1 of the
@@ -268,6 +279,7 @@ class MPC(Controller):
         self._prev = None
         self.solves = []
         self.plans = []
+        self.plan_index = []
         self.plan_states = []
         self._plan_state_every = 1
         if self.estimator == "ekf":
@@ -293,7 +305,9 @@ class MPC(Controller):
         ref = self._ref_window(k)
         start = None
         if self._prev is not None and self.warm_start != "none":
-            start = pr.shift(self._prev, self.n_applied_intervals)
+            # re-plans inside an interval (t_a < h) start from the previous solution as it is
+            # (every solver copies its start): no shift to make
+            start = pr.shift(self._prev, self.n_applied_intervals) if self.n_applied_intervals else self._prev
             if self.warm_start == "primal":
                 start = {"x": start["x"]}
         # RTI: one SQP step from the shifted previous solution; the first plan is solved to tol
@@ -303,33 +317,46 @@ class MPC(Controller):
             terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
         )
         self._prev = sol.raw
-        self.plans.append(sol.u)
-        self._keep_plan_state(sol)
         k1 = min(k + self._n_applied, self._n)
         n_used = -(-(k1 - k) // self._per)  # intervals of the plan applied (the first, for t_a < h)
         u = self._uff[k:k1] + sample_plan(self.transcription, sol.control[:n_used], self._per)[: k1 - k]
         if self.input_limit is not None:  # the bound holds at the collocation points; keep it at every sample
             u = np.clip(u, -self.input_limit, self.input_limit)
         self._table[k:k1, 0] = u
-        self.solves.append({
-            "t": float(t), "wall_time": sol.stats["wall_time"], "iterations": sol.stats["iterations"],
-            "status": sol.stats["status"], "objective": sol.objective, "warm": start is not None,
-            "k": int(k), "x0": (float(x0[0]), float(x0[1])),
-            **{key: sol.stats[key] for key in ("prepare_time", "feedback_time", "qp_iterations", "fallback")
-               if key in sol.stats},
-        })
+        st = sol.stats
+        rec = {"t": float(t), "wall_time": st["wall_time"], "iterations": st["iterations"],
+               "status": st["status"], "objective": sol.objective, "warm": start is not None,
+               "k": int(k), "x0": tuple(float(v) for v in x0)}
+        for key in ("prepare_time", "feedback_time", "qp_iterations", "qp", "fallback"):
+            if key in st:
+                rec[key] = st[key]
+        self._keep_plan(sol)
+        self.solves.append(rec)
         self._next = k1
 
-    def _keep_plan_state(self, sol) -> None:
-        """Keep the planned mesh states of this solve if its index is a multiple of the thinning."""
+    def _keep_plan(self, sol) -> None:
+        """Keep this solve's planned force and mesh states if its index is a multiple of the thinning."""
         i = len(self.solves)  # the index this solve gets in ``solves``
         if i % self._plan_state_every:
             return
+        self.plans.append(sol.u)
+        self.plan_index.append(i)
         self.plan_states.append((i, np.column_stack([sol.t_mesh, sol.x_mesh])))
         if len(self.plan_states) > max(2, PLAN_STATE_VALUES // (3 * (self.n_intervals + 1))):
             # keep every other: the multiples of 2 * every
             self.plan_states = self.plan_states[::2]
+            self.plans = self.plans[::2]
+            self.plan_index = self.plan_index[::2]
             self._plan_state_every *= 2
+
+    def plan(self, i: int) -> np.ndarray | None:
+        """The planned force (K, d) [N] of solve ``i``, or None if it was not kept (:attr:`plan_index`)."""
+        if self._plan_state_every == 1:
+            return self.plans[i] if 0 <= i < len(self.plans) else None
+        j = i // self._plan_state_every
+        if i % self._plan_state_every or j >= len(self.plan_index) or self.plan_index[j] != i:
+            return None
+        return self.plans[j]
 
     def _ref_window(self, k: int) -> ReferenceWindow:
         """The reference over the horizon from sample k (:meth:`CollocationProblem.reference_samples`)."""
@@ -383,7 +410,7 @@ class MPC(Controller):
     def trace(self) -> dict[str, np.ndarray]:
         """The plans of the last run and the filter that made their initial states.
 
-        ``plan_time`` (P,) [s]: every solve (its force plan is in :attr:`plans`); ``plan_index`` (Q,),
+        ``plan_time`` (P,) [s]: every solve (the kept force plans are in :attr:`plans`); ``plan_index`` (Q,),
         ``plan_state`` (Q, K+1, 3) (t [s], x1 [m], x2 [m/s]) at the mesh: the kept solves
         (:data:`PLAN_STATE_VALUES`); with the EKF, ``ekf_params`` and ``ekf_initial_state``, from
         which :func:`~controllers.estimators.filter_record` replays the estimate of every sample.
@@ -413,6 +440,7 @@ class MPC(Controller):
             "warm_start": self.warm_start,
             "mode": self.mode,
             "rti_hessian": self.rti_hessian if self.mode == "rti" else None,
+            "rti_qp_solver": self.rti_qp_solver if self.mode == "rti" else None,
             "rti_fallbacks": sum(1 for s in self.solves if s.get("fallback")),
             "transcription": asdict(self.transcription),
             "n_solves": len(self.solves),

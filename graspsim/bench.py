@@ -190,6 +190,14 @@ def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str
     return {"batch_runs_per_s": rates, "batch_scaling_efficiency": eff, "batch_seeds": n_seeds}
 
 
+def _checked(mpc, solves, every: int) -> list[int]:
+    """About every ``every``-th of the solve indices ``solves`` whose plan the MPC kept (``plan_index``)."""
+    wanted = set(solves)
+    kept = [i for i in mpc.plan_index if i in wanted]
+    stride = max(1, round(len(kept) * max(1, every) / max(1, len(wanted))))
+    return kept[::stride]
+
+
 def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every: int = 10) -> dict[str, Any]:
     """MPC (t_p = 1 s) re-planning every ``applied_horizon``: per-solve times, warm and cold, and the run's wall time.
 
@@ -209,13 +217,13 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
         raise BenchFailed(f"mpc with applied_horizon={applied_horizon:g} s", f"{type(exc).__name__}: {exc}") from exc
     wall = time.perf_counter() - t0
     walls = np.array([s["wall_time"] for s in warm.solves if s.get("warm")]) * 1e3
-    picked = range(0, len(warm.solves), max(1, cold_every))
+    picked = _checked(warm, range(len(warm.solves)), cold_every)
     cold_walls, rel, du = [], [], []
     for i in picked:
         ref = warm.resolve(i, solver="ipopt")
         cold_walls.append(ref.stats["wall_time"])
         rel.append(abs(warm.solves[i]["objective"] - ref.objective) / max(abs(ref.objective), 1e-300))
-        du.append(float(np.max(np.abs(warm.plans[i] - ref.u))))
+        du.append(float(np.max(np.abs(warm.plan(i) - ref.u))))
     return {
         "mpc_solve_ms": {
             "median": float(np.median(walls)) if walls.size else float("nan"),
@@ -257,10 +265,10 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     prep = np.array([c.solves[i]["prepare_time"] for i in steps]) * 1e3
     qpit = np.array([c.solves[i]["qp_iterations"] for i in steps])
     rel, du = [], []
-    for i in steps[:: max(1, check_every)]:
+    for i in _checked(c, steps, check_every):
         ref = c.resolve(i, solver="fatrop")
         rel.append(abs(c.solves[i]["objective"] - ref.objective) / max(abs(ref.objective), 1e-300))
-        du.append(float(np.max(np.abs(c.plans[i] - ref.u))))
+        du.append(float(np.max(np.abs(c.plan(i) - ref.u))))
 
     def stat(a, f):
         return float(f(a)) if a.size else float("nan")
@@ -275,7 +283,8 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
             "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
             "n_solves": len(c.solves), "n_rti_steps": len(steps), "n_checked": len(rel),
             "n_fallbacks": sum(1 for s in c.solves if s.get("fallback")),
-            "qp_solver": "hpipm", "hessian": c.rti_hessian,
+            "qp_solver": c.rti_qp_solver, "qp_used": sorted({c.solves[i].get("qp", "?") for i in steps}),
+            "hessian": c.rti_hessian,
             "prediction_horizon_s": c.prediction_horizon, "n_intervals": c.n_intervals,
             "applied_horizon_s": c.applied_horizon, "target_p99_ms": 1.0,
         },
