@@ -180,6 +180,84 @@ class _Pack:
         return low, U, [U[i][i] for i in range(n)]
 
 
+def _interval_functions(nx: int, nu: int, nc: int) -> tuple[ca.Function, ca.Function]:
+    """(condense, recover) of one interval on dense symbolic blocks, for inlining per interval.
+
+    condense(G_c, G_y, c, F_c, F_y, r, H_yy, H_yc, H_cc, grad_y, grad_c) ->
+    (H_k, q_k, Ad, c_k, E, e, L, U, pivots) (the module docstring; L and U the strict lower and
+    the upper triangle of G_c's factors, row by row); recover(E, e, L, U, H_cy, H_cc, F_c, grad_c,
+    dy, lambda) -> (dzc, mu). Called on an interval's actual (sparse, partly constant) blocks,
+    CasADi's symbolic evaluation drops the zero and constant operations again.
+    """
+    ny = nx + nu
+    Gc, Gy, c = ca.SX.sym("Gc", nc, nc), ca.SX.sym("Gy", nc, ny), ca.SX.sym("c", nc)
+    Fc, Fy, r = ca.SX.sym("Fc", nx, nc), ca.SX.sym("Fy", nx, ny), ca.SX.sym("r", nx)
+    Hyy, Hyc, Hcc = ca.SX.sym("Hyy", ny, ny), ca.SX.sym("Hyc", ny, nc), ca.SX.sym("Hcc", nc, nc)
+    gy, gc = ca.SX.sym("gy", ny), ca.SX.sym("gc", nc)
+    lu = sx_lu(Gc)
+    X = -sx_lu_solve(lu, ca.horzcat(Gy, c))
+    E, e = X[:, :ny], X[:, ny]
+    HccE = ca.mtimes(Hcc, E)
+    HycE = ca.mtimes(Hyc, E)
+    Hk = Hyy + HycE + HycE.T + ca.mtimes(E.T, HccE)
+    qk = gy + ca.mtimes(E.T, gc) + ca.mtimes(Hyc + HccE.T, e)
+    Ad = Fy + ca.mtimes(Fc, E)
+    ck = r + ca.mtimes(Fc, e)
+    low, U, piv = lu
+    lower = [(i, k) for i in range(nc) for k in range(i)]
+    Lv = ca.vertcat(*[low.get(ik, ca.SX(0)) for ik in lower]) if lower else ca.SX(0, 1)
+    Uv = ca.vertcat(*[U[i][j] for i in range(nc) for j in range(i, nc)])
+    condense = ca.Function("interval_condense", [Gc, Gy, c, Fc, Fy, r, Hyy, Hyc, Hcc, gy, gc],
+                           [Hk, qk, Ad, ck, E, e, Lv, Uv, ca.vertcat(*piv)])
+    E_, e_ = ca.SX.sym("E", nc, ny), ca.SX.sym("e", nc)
+    L_, U_ = ca.SX.sym("L", Lv.numel()), ca.SX.sym("U", Uv.numel())
+    Hcy_, Hcc_, Fc_, gc_ = ca.SX.sym("Hcy", nc, ny), ca.SX.sym("Hcc", nc, nc), ca.SX.sym("Fc", nx, nc), ca.SX.sym("gc", nc)
+    dy, lk = ca.SX.sym("dy", ny), ca.SX.sym("lam", nx)
+    lu_ = ({ik: L_[m] for m, ik in enumerate(lower)}, [[None] * nc for _ in range(nc)], None)
+    m = 0
+    for i in range(nc):
+        for j in range(i, nc):
+            lu_[1][i][j] = U_[m]
+            m += 1
+    dc = ca.mtimes(E_, dy) + e_
+    v = ca.mtimes(Hcy_, dy) + ca.mtimes(Hcc_, dc) + gc_ + ca.mtimes(Fc_.T, lk)
+    mu = -sx_lu_solve(lu_, v, transpose=True)
+    recover = ca.Function("interval_recover", [E_, e_, L_, U_, Hcy_, Hcc_, Fc_, gc_, dy, lk], [dc, mu])
+    return condense, recover
+
+
+def _riccati_functions(nx: int, nu: int) -> tuple[ca.Function, ca.Function]:
+    """(backward, forward) of one stage of the Riccati recursion (the module docstring), for inlining.
+
+    backward(P', p', H_k, q_k, Ad, c_k) -> (K, k, A, B, b, P, p); forward(K, k, A, B, b, P', p', z)
+    -> (u, z', lambda) with lambda = -(P' z' + p') the multiplier of the continuity rows.
+    """
+    ny = nx + nu
+    Pn, pn = ca.SX.sym("Pn", nx, nx), ca.SX.sym("pn", nx)
+    Hk, qk, Ad, ck = ca.SX.sym("H", ny, ny), ca.SX.sym("q", ny), ca.SX.sym("Ad", nx, ny), ca.SX.sym("c", nx)
+    Q, S, R = Hk[:nx, :nx], Hk[nx:, :nx], Hk[nx:, nx:]
+    q, r = qk[:nx], qk[nx:]
+    Am, Bm, b = -Ad[:, :nx], -Ad[:, nx:], -ck
+    PA, PB = ca.mtimes(Pn, Am), ca.mtimes(Pn, Bm)
+    Pb = ca.mtimes(Pn, b) + pn
+    Huu = R + ca.mtimes(Bm.T, PB)
+    Huz = S + ca.mtimes(Bm.T, PA)
+    hu = r + ca.mtimes(Bm.T, Pb)
+    G = -sx_lu_solve(sx_lu(Huu), ca.horzcat(Huz, hu))
+    Kk, kk = G[:, :nx], G[:, nx]
+    P = Q + ca.mtimes(Am.T, PA) + ca.mtimes(Huz.T, Kk)
+    P = 0.5 * (P + P.T)
+    p = q + ca.mtimes(Am.T, Pb) + ca.mtimes(Huz.T, kk)
+    backward = ca.Function("riccati_backward", [Pn, pn, Hk, qk, Ad, ck], [Kk, kk, Am, Bm, b, P, p])
+    K_, k_ = ca.SX.sym("K", nu, nx), ca.SX.sym("k", nu)
+    A_, B_, b_ = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu), ca.SX.sym("b", nx)
+    z = ca.SX.sym("z", nx)
+    u = ca.mtimes(K_, z) + k_
+    zn = ca.mtimes(A_, z) + ca.mtimes(B_, u) + b_
+    forward = ca.Function("riccati_forward", [K_, k_, A_, B_, b_, Pn, pn, z], [u, zn, -(ca.mtimes(Pn, zn) + pn)])
+    return backward, forward
+
+
 class CondensedQP:
     """The condensed QP of a :class:`CollocationProblem`'s RTI step, as CasADi Functions.
 
@@ -263,6 +341,7 @@ class CondensedQP:
         self.nv, self.nrc = nv, nrc
 
         # ---- per stage: eliminate the collocation states ----
+        condense, self._recover_interval = _interval_functions(nx, nu, nc)
         Hc_blocks, qc, pivots = [], [], []
         Ac = ca.SX(nrc, nv)
         cd = ca.SX(nrc, 1)  # constant part of each condensed continuity row
@@ -273,21 +352,13 @@ class CondensedQP:
         for k in range(K):
             iy, ic, rc, rk = _ints(y_idx[k]), _ints(iZC[k]), _ints(igc[k]), _ints(igk[k])
             inext = _ints(iZ[k + 1])
-            lu = sx_lu(A[rc, ic])
-            pivots += lu[2]
-            X = -sx_lu_solve(lu, ca.horzcat(A[rc, iy], g[rc]))
-            E, e = X[:, :ny], X[:, ny]
-            Fc = A[rk, ic]
-            Hcc, Hyc = H[ic, ic], H[iy, ic]
-            HccE = ca.mtimes(Hcc, E)
-            HycE = ca.mtimes(Hyc, E)
-            Hk = H[iy, iy] + HycE + HycE.T + ca.mtimes(E.T, HccE)
-            qk = grad[iy] + ca.mtimes(E.T, grad[ic]) + ca.mtimes(Hyc + HccE.T, e)
-            Ad = A[rk, iy] + ca.mtimes(Fc, E)
-            ck = g[rk] + ca.mtimes(Fc, e)
             Fn = A[rk, inext]
             if not Fn.is_constant() or np.max(np.abs(np.array(ca.DM(Fn)) - np.eye(nx))) > 0:
                 raise ValueError("condensing: continuity rows must be z_{k+1} - F(z_k, ...) (gap closing)")
+            Hcc, Fc = H[ic, ic], A[rk, ic]
+            Hk, qk, Ad, ck, E, e, Lv, Uv, piv = condense(
+                A[rc, ic], A[rc, iy], g[rc], Fc, A[rk, iy], g[rk], H[iy, iy], H[iy, ic], Hcc, grad[iy], grad[ic])
+            pivots.append(piv)
             r0 = rpos[rk[0]]
             Ac[r0:r0 + nx, _ints(vpos[iy])] = Ad
             Ac[r0:r0 + nx, _ints(vpos[inext])] = Fn
@@ -295,8 +366,7 @@ class CondensedQP:
             Hc_blocks.append(Hk)
             qc.append(qk)
             # recovery: dzc = E dy + e; mu = -G_c^{-T} (H_cy dy + H_cc dzc + grad_c + F_c^T lambda)
-            self._rec.append({"E": aux.add(E), "e": aux.add(e), "lu": aux.add_lu(lu), "Hcy": aux.add(H[ic, iy]),
-                              "Hcc": aux.add(Hcc), "Fc": aux.add(Fc), "gc": aux.add(grad[ic])})
+            self._rec.append([aux.add(x) for x in (E, e, Lv, Uv, H[ic, iy], Hcc, Fc, grad[ic])])
             self._stages.append({"H": Hk, "q": qk, "Ad": Ad, "c": ck})
         iK = _ints(iZ[K])
         Hc_blocks.append(H[iK, iK])
@@ -310,6 +380,7 @@ class CondensedQP:
         self.Hc, self.qc, self.Ac, self.cd = ca.diagcat(*Hc_blocks), ca.vertcat(*qc), Ac, cd
         self.aux = aux.vector()
         self.pivot_min = ca.mmin(ca.fabs(ca.vertcat(*pivots))) if pivots else ca.SX(np.inf)
+        """The smallest |pivot| of the collocation matrices' LU (:data:`PIVOT_MIN`)."""
         self._w, self._p, self._lam, self._g = w, p, lam, g
 
         # ---- what the feedback needs: the general rows' residual (they may hold x0) ----
@@ -348,14 +419,12 @@ class CondensedQP:
         lam_g = ca.SX(self.ng, 1)
         lam_g[_ints(self.row_full)] = lam_a
         for k in range(self.K):
-            rb = {name: (_Pack.rebuild_lu(tok, aux) if name == "lu" else _Pack.rebuild(tok, aux))
-                  for name, tok in self._rec[k].items()}
+            blocks = [_Pack.rebuild(tok, aux) for tok in self._rec[k]]
             dy = dv[k * ny:(k + 1) * ny]
             lk = lam_a[_ints(self._dyn_pos(k))]
-            dc = ca.mtimes(rb["E"], dy) + rb["e"]
-            v = ca.mtimes(rb["Hcy"], dy) + ca.mtimes(rb["Hcc"], dc) + rb["gc"] + ca.mtimes(rb["Fc"].T, lk)
+            dc, mu = self._recover_interval(*blocks, dy, lk)
             dw[_ints(self.zc_full[k * nc:(k + 1) * nc])] = dc
-            lam_g[_ints(self._coll_rows(k))] = -sx_lu_solve(rb["lu"], v, transpose=True)
+            lam_g[_ints(self._coll_rows(k))] = mu
         return dw, lam_g
 
     def _dyn_pos(self, k: int) -> np.ndarray:
@@ -388,26 +457,15 @@ class CondensedQP:
         if not self.riccati_available():
             raise ValueError("Riccati: the QP has constraint rows other than the initial state")
         nx, K = self.nx, self.K
+        backward, forward = _riccati_functions(nx, self.nu)
         pack = _Pack()
         P, pv = self._HK, self._qK
         toks = [None] * K
         for k in reversed(range(K)):
             st = self._stages[k]
-            Hk, qk, Ad, ck = st["H"], st["q"], st["Ad"], st["c"]
-            Q, S, R = Hk[:nx, :nx], Hk[nx:, :nx], Hk[nx:, nx:]
-            q, r = qk[:nx], qk[nx:]
-            Am, Bm, b = -Ad[:, :nx], -Ad[:, nx:], -ck
-            PA, PB = ca.mtimes(P, Am), ca.mtimes(P, Bm)
-            Pb = ca.mtimes(P, b) + pv
-            Huu = R + ca.mtimes(Bm.T, PB)
-            Huz = S + ca.mtimes(Bm.T, PA)
-            hu = r + ca.mtimes(Bm.T, Pb)
-            G = -sx_lu_solve(sx_lu(Huu), ca.horzcat(Huz, hu))
-            Kk, kk = G[:, :nx], G[:, nx]
+            Kk, kk, Am, Bm, b, Pk, pk = backward(P, pv, st["H"], st["q"], st["Ad"], st["c"])
             toks[k] = [pack.add(x) for x in (Kk, kk, Am, Bm, b, P, pv)]
-            Pn = Q + ca.mtimes(Am.T, PA) + ca.mtimes(Huz.T, Kk)
-            P = 0.5 * (Pn + Pn.T)
-            pv = q + ca.mtimes(Am.T, Pb) + ca.mtimes(Huz.T, kk)
+            P, pv = Pk, pk
         t0 = [pack.add(P), pack.add(pv)]
         data = pack.vector()
         prep = ca.Function("rti_prepare_riccati", [self._w, self._p, self._lam],
@@ -422,10 +480,7 @@ class CondensedQP:
         P0, p0 = (_Pack.rebuild(t, d) for t in t0)
         dv, lam_a = [], [None] * self.nrc
         for k in range(K):
-            Kk, kk, Am, Bm, b, Pn, pn = (_Pack.rebuild(t, d) for t in toks[k])
-            u = ca.mtimes(Kk, z) + kk
-            zn = ca.mtimes(Am, z) + ca.mtimes(Bm, u) + b
-            lk = -(ca.mtimes(Pn, zn) + pn)
+            u, zn, lk = forward(*[_Pack.rebuild(t, d) for t in toks[k]], z)
             for i, pos in enumerate(self._dyn_pos(k)):
                 lam_a[int(pos)] = lk[i]
             dv += [z, u]

@@ -327,7 +327,7 @@ class MPC(Controller):
         rec = {"t": float(t), "wall_time": st["wall_time"], "iterations": st["iterations"],
                "status": st["status"], "objective": sol.objective, "warm": start is not None,
                "k": int(k), "x0": tuple(float(v) for v in x0)}
-        for key in ("prepare_time", "feedback_time", "qp_iterations", "qp", "fallback"):
+        for key in ("prepare_time", "feedback_time", "qp_time", "qp_iterations", "qp", "fallback"):
             if key in st:
                 rec[key] = st[key]
         self._keep_plan(sol)
@@ -380,6 +380,19 @@ class MPC(Controller):
         x1r, x2r, _ = self._reference.evaluate(np.array(t + self.prediction_horizon))
         return float(x1r), float(x2r)
 
+    def recorded_problem(self, i: int) -> dict[str, Any]:
+        """The arguments of recorded solve ``i`` for :meth:`CollocationProblem.solve` (or an RTI step):
+        ``x0``, ``ref`` (the reference window), ``t0``, ``x_final``, ``terminal_weights``, ``input_limit``."""
+        rec = self.solves[i]
+        return {"x0": rec["x0"], "ref": self._ref_window(rec["k"]), "t0": rec["t"],
+                "x_final": self._terminal_reference(rec["t"]), "terminal_weights": self.terminal_weights,
+                "input_limit": self.input_limit}
+
+    @property
+    def collocation_problem(self):
+        """The warm-started :class:`~controllers.transcription.CollocationProblem` of the last reset."""
+        return self._problem
+
     def resolve(self, i: int, *, solver: str = "ipopt"):
         """Solve the problem of recorded solve ``i`` again, cold (from the reference), with ``solver``.
 
@@ -387,12 +400,10 @@ class MPC(Controller):
         and the tests' independent check of the warm-started fast solver against cold IPOPT.
         Returns the :class:`~controllers.transcription.CollocationSolution`.
         """
-        rec = self.solves[i]
         opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
         pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts)
-        ref = self._ref_window(rec["k"])
-        return pr.solve(rec["x0"], ref, t0=rec["t"], x_final=self._terminal_reference(rec["t"]),
-                        terminal_weights=self.terminal_weights, input_limit=self.input_limit)
+        a = self.recorded_problem(i)
+        return pr.solve(a.pop("x0"), a.pop("ref"), **a)
 
     def act(self, k, t, y) -> float:
         if k == self._next:

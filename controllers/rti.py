@@ -99,6 +99,7 @@ def _hpipm_call(name: str, h: ca.Sparsity, a: ca.Sparsity, structure: dict, mode
 # an input limit is set ("speed" stalls at the iteration limit once a bound becomes active).
 # ("speed_abs", 0.55x, leaves errors up to 2e-4 in the step: not used.)
 _HPIPM_MODES = ((False, "speed"), (True, "balance"))
+HPIPM_MODES = ("speed_abs", "speed", "balance", "robust")
 
 
 class RTISolver:
@@ -113,6 +114,8 @@ class RTISolver:
         qp_max_iter: HPIPM's interior-point iteration limit per QP.
         fallback: if the QP fails, solve that re-plan to convergence with the problem's own NLP
             solver from the same start (``stats["fallback"]`` says so) instead of raising.
+        hpipm_mode: HPIPM's ``mode`` (``"speed_abs"``, ``"speed"``, ``"balance"``, ``"robust"``); None:
+            ``"speed"`` without bounds, ``"balance"`` with them (see :data:`_HPIPM_MODES`).
         residual_check: after the step, evaluate the NLP's constraints there
             (``stats["residual_max"]``, scaled; a diagnostic outside the timed phases, off by
             default: at 1-ms re-plans it costs a tenth of the step).
@@ -120,13 +123,14 @@ class RTISolver:
     :meth:`solve` has the signature of :meth:`CollocationProblem.solve` (``start`` is then
     required: the point to linearise at) and returns the same record; ``stats`` carries the
     ``prepare_time`` and ``feedback_time`` [s] of the two phases, their sum ``wall_time``,
-    the QP solver used (``qp``: ``"riccati"``, ``"hpipm"`` or ``"hpipm_full"``) and its
-    iterations (1 for the Riccati recursion).
+    the QP solver used (``qp``: ``"riccati"``, ``"hpipm"`` or ``"hpipm_full"``), its
+    iterations (1 for the Riccati recursion) and the time of the solver call alone
+    (``qp_time`` [s]: HPIPM's, or the Riccati forward pass and recovery).
     """
 
     def __init__(self, problem: CollocationProblem, *, hessian: str = "gauss_newton",
                  qp_solver: str = "riccati", condense: bool = True, qp_max_iter: int = 50,
-                 fallback: bool = False, residual_check: bool = False) -> None:
+                 fallback: bool = False, residual_check: bool = False, hpipm_mode: str | None = None) -> None:
         require_choice("hessian", hessian, HESSIANS)
         require_choice("qp_solver", qp_solver, QP_SOLVERS)
         if not isinstance(condense, bool):
@@ -135,6 +139,9 @@ class RTISolver:
             raise ConfigError("condense", condense, "allowed: true with qp_solver 'riccati' (it solves the condensed QP)")
         if not isinstance(qp_max_iter, int) or qp_max_iter < 1:
             raise ConfigError("qp_max_iter", qp_max_iter, "allowed: an integer >= 1")
+        if hpipm_mode is not None:
+            require_choice("hpipm_mode", hpipm_mode, HPIPM_MODES)
+        self._modes = _HPIPM_MODES if hpipm_mode is None else ((False, hpipm_mode), (True, hpipm_mode))
         self.problem, self.hessian, self.qp_solver, self.condense = problem, hessian, qp_solver, condense
         self.fallback = bool(fallback)
         self.residual_check = bool(residual_check)
@@ -165,7 +172,7 @@ class RTISolver:
             self._zc = cq.zc_full
             self._cfun["hpipm"] = cq.hpipm_functions()
             self._cfun["hpipm_qp"] = {b: _hpipm_call("rti_cqp", cq.Hc.sparsity(), cq.Ac.sparsity(), cq.structure,
-                                                     mode, self.qp_max_iter) for b, mode in _HPIPM_MODES}
+                                                     mode, self.qp_max_iter) for b, mode in self._modes}
             if qp_solver == "riccati":
                 if not cq.riccati_available():
                     raise ConfigError("qp_solver", qp_solver, "allowed: 'hpipm' for a QP with constraint rows "
@@ -180,7 +187,7 @@ class RTISolver:
         with self._lock:
             if not self._full_qp:
                 self._full_qp.update({b: _hpipm_call("rti_qp", self._H_sp, self._A_sp, self.problem.stage_structure,
-                                                     mode, self.qp_max_iter) for b, mode in _HPIPM_MODES})
+                                                     mode, self.qp_max_iter) for b, mode in self._modes})
         return self._full_qp
 
     def _state(self) -> "_ThreadState":
@@ -294,7 +301,9 @@ class RTISolver:
             qp = ts.qp
             qp.set_named("lba", st["lbg"] - gval)
             qp.set_named("uba", st["ubg"] - gval)
+            q0 = _time.perf_counter()
             qp.call()
+            qp_time = _time.perf_counter() - q0
             dw = qp.out_named("x")
             lam_g = qp.out_named("lam_a").copy()
             lam_x = qp.out_named("lam_x").copy()
@@ -312,7 +321,9 @@ class RTISolver:
                 fb.set(0, ts.ric_prep.out[0])
                 fb.set(1, ts.ric_prep.out[1])
                 fb.set(2, -lo)  # the initial-state rows: dz_0 = lbg - g0
+                q0 = _time.perf_counter()
                 fb.call()
+                qp_time = _time.perf_counter() - q0
             else:
                 qp = ts.qp
                 b = ts.cprep.out_named("b")  # the continuity rows' right-hand side; the general rows' now
@@ -320,7 +331,9 @@ class RTISolver:
                     v = qp.inp_named(name)
                     v[:] = b
                     v[cq.general_rows] = bound
+                q0 = _time.perf_counter()
                 qp.call()
+                qp_time = _time.perf_counter() - q0
                 fb = ts.recover
                 fb.set(0, ts.cprep.out_named("aux"))
                 fb.set(1, qp.out_named("x"))
@@ -337,7 +350,7 @@ class RTISolver:
         w_new = w + dw
         feedback = _time.perf_counter() - c0
         stats = {"status": status, "success": status == "Solve_Succeeded",
-                 "iterations": 1, "qp_iterations": qp_iterations, "qp": mode,
+                 "iterations": 1, "qp_iterations": qp_iterations, "qp": mode, "qp_time": qp_time,
                  "wall_time": prepare_time + feedback, "prepare_time": prepare_time,
                  "feedback_time": feedback}
         if not stats["success"]:

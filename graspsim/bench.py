@@ -240,18 +240,22 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
     }
 
 
-def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_every: int = 100) -> dict[str, Any]:
-    """RTI MPC (``mpc_rti``: t_p = 1 s, one HPIPM QP per re-plan) re-planning every ``applied_horizon``
+def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_every: int = 100,
+                   n_variant_steps: int = 200) -> dict[str, Any]:
+    """RTI MPC (``mpc_rti``: t_p = 1 s, one condensed QP per re-plan) re-planning every ``applied_horizon``
     over the whole run at 5 %/5 % noise: per-solve times and the run's wall time (issue 11 §2).
 
     ``mpc_rti_solve_ms`` are the run's RTI steps (the first, converged plan excluded): the
-    whole step (``median``, ``p99``) and its feedback phase alone (the QP once x0 is known;
-    the preparation can run before the sample arrives). ``cost_rel_diff`` and
+    whole step (``median``, ``p99``), its preparation (linearisation, condensing, the Riccati
+    backward pass) and its feedback phase alone (the QP once x0 is known; the preparation can
+    run before the sample arrives), and within the feedback the QP solver's call alone
+    (``qp_call``: the Riccati forward pass and recovery, or HPIPM with a bound). ``cost_rel_diff`` and
     ``plan_max_abs_diff_N`` compare every ``check_every``-th step with the converged solve of
     the very same problem (fatrop from the reference guess, :meth:`MPC.resolve`): what one
     iteration leaves. ``mpc_1ms_run_wall_s`` is the wall time of the closed-loop run
     (targets: p99 <= 1 ms, run faster than real time). ``n_fallbacks`` counts the re-plans
     whose QP failed and were solved to convergence instead (excluded from the step times).
+    ``rti_qp_variants``: :func:`rti_qp_variants` on ``n_variant_steps`` of the run's re-plans.
     """
     sc = scenario.with_noise(5.0, 5.0, seed=0)
     c = make("mpc_rti", applied_horizon=applied_horizon)
@@ -264,6 +268,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     fb = np.array([c.solves[i]["feedback_time"] for i in steps]) * 1e3
     prep = np.array([c.solves[i]["prepare_time"] for i in steps]) * 1e3
     qpit = np.array([c.solves[i]["qp_iterations"] for i in steps])
+    qpt = np.array([c.solves[i].get("qp_time", np.nan) for i in steps]) * 1e3
     rel, du = [], []
     for i in _checked(c, steps, check_every):
         ref = c.resolve(i, solver="fatrop")
@@ -274,11 +279,15 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
         return float(f(a)) if a.size else float("nan")
 
     t_final = scenario.reference_spec.t_final
+    variants = rti_qp_variants(c, first=min(1000, len(c.solves) // 2), n_steps=n_variant_steps)
     return {
+        **variants,
         "mpc_rti_solve_ms": {
             "median": stat(walls, np.median), "p99": stat(walls, lambda a: np.percentile(a, 99)),
             "feedback_median": stat(fb, np.median), "feedback_p99": stat(fb, lambda a: np.percentile(a, 99)),
-            "prepare_median": stat(prep, np.median), "qp_iterations_median": stat(qpit, np.median),
+            "prepare_median": stat(prep, np.median), "prepare_p99": stat(prep, lambda a: np.percentile(a, 99)),
+            "qp_call_median": stat(qpt, np.median), "qp_call_p99": stat(qpt, lambda a: np.percentile(a, 99)),
+            "qp_iterations_median": stat(qpit, np.median),
             "cost_rel_diff": float(np.max(rel)) if rel else float("nan"),
             "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
             "n_solves": len(c.solves), "n_rti_steps": len(steps), "n_checked": len(rel),
@@ -292,6 +301,58 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
         "mpc_1ms_run": {"t_final_s": t_final, "real_time_factor": wall / t_final, "J": r.cost.total,
                         "n_replans": len(c.solves), "target_wall_s": t_final},
     }
+
+
+def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200) -> dict[str, Any]:
+    """One RTI step solved by each QP variant on the same problems: where the step's time goes (issue 11 §2).
+
+    ``mpc``: an ``mpc_rti`` controller after its run. The problems are its recorded re-plans
+    ``first .. first + n_steps`` (x0, reference window, terminal data); each variant steps from
+    the same start, the previous step of the default solver's chain (one converged solve
+    before the first). Variants: the Riccati recursion on the condensed QP (the default), HPIPM
+    on the condensed QP in each of its modes, and HPIPM on the uncondensed QP. Per variant [ms]:
+    the step (median, p99), its preparation, the QP solver's call alone (``qp_call``: HPIPM
+    alone is the floor of any HPIPM-based step) and the largest relative difference of the
+    step's J from the default's (all solve the same QP: ~1e-10).
+    """
+    from graspsim.controllers.rti import HPIPM_MODES, RTISolver
+
+    pr = mpc.collocation_problem
+    idx = [i for i in range(first, min(first + n_steps + 1, len(mpc.solves)))]
+    if len(idx) < 2:
+        return {"rti_qp_variants": {"skipped": f"the run has {len(mpc.solves)} re-plans"}}
+    args = [mpc.recorded_problem(i) for i in idx]
+    starts = [mpc.resolve(idx[0], solver="fatrop").raw]
+    default = RTISolver(pr)
+    for a in args[1:-1]:
+        a = dict(a)
+        starts.append(default.solve(a.pop("x0"), a.pop("ref"), start=starts[-1], **a).raw)
+    variants = {"riccati (condensed)": {}}
+    variants.update({f"hpipm {m} (condensed)": {"qp_solver": "hpipm", "hpipm_mode": m} for m in HPIPM_MODES})
+    variants["hpipm speed (uncondensed)"] = {"qp_solver": "hpipm", "condense": False, "hpipm_mode": "speed"}
+    out, ref_J = {}, None
+    for name, kw in variants.items():
+        t_build = time.perf_counter()
+        solver = RTISolver(pr, **kw)
+        build = time.perf_counter() - t_build
+        walls, preps, qps, its, Js = [], [], [], [], []
+        for a, st in zip(args[1:], starts):
+            a = dict(a)
+            sol = solver.solve(a.pop("x0"), a.pop("ref"), start=st, **a)
+            s = sol.stats
+            walls.append(s["wall_time"])
+            preps.append(s["prepare_time"])
+            qps.append(s["qp_time"])
+            its.append(s["qp_iterations"])
+            Js.append(sol.objective)
+        Js = np.array(Js)
+        ref_J = Js if ref_J is None else ref_J
+        ms = lambda v, q: float(np.percentile(np.asarray(v) * 1e3, q))
+        out[name] = {"median": ms(walls, 50), "p99": ms(walls, 99), "prepare_median": ms(preps, 50),
+                     "qp_call_median": ms(qps, 50), "qp_call_p99": ms(qps, 99),
+                     "qp_iterations_median": float(np.median(its)),
+                     "J_rel_diff_max": float(np.max(np.abs(Js - ref_J) / np.abs(ref_J))), "build_s": build}
+    return {"rti_qp_variants": {**out, "n_steps": len(args) - 1, "first": idx[0]}}
 
 
 def do_mpc_comparison(scenario: Scenario, *, n_problems: int = 100) -> dict[str, Any]:
@@ -458,7 +519,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out.update(adaptive_runs(scenario, repeats=repeats))
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
-    out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100))
+    out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100, n_variant_steps=20 if quick else 200))
     out.update(do_mpc_comparison(scenario, n_problems=5 if quick else 100))
     if skip_commands:
         out.update({"reproduce_wall_s": None, "reproduce_peak_mib": None, "reproduce_peak_pss_mib": None,

@@ -198,6 +198,11 @@ def test_plan_states_are_bounded(monkeypatch):
     for q, i in enumerate(tr["plan_index"]):
         assert tr["plan_state"][q, 0, 0] == tr["plan_time"][i]
         assert tr["plan_state"][q, 0, 1] == pytest.approx(c.solves[i]["x0"][0], abs=1e-9)
+    # the planned forces are kept for the same solves (bounded with them), each its solve's own
+    assert c.plan_index == [0, 4] and len(c.plans) == 2 and len(c.solves) == 8
+    assert c.plan(4) is c.plans[1] and c.plan(0) is c.plans[0] and c.plan(2) is None and c.plan(8) is None
+    assert c.solves[4]["objective"] == pytest.approx(c.resolve(4).objective, rel=1e-6)
+    assert np.max(np.abs(c.plan(4) - c.resolve(4).u)) <= 1e-6 * np.max(np.abs(c.plan(4)))
 
 
 def test_max_plans_thins_the_drawing(mpc_rollout, tmp_path):

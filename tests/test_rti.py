@@ -44,15 +44,18 @@ def setup():
     return pr, table[31:131], x0, start, truth
 
 
-def test_qp_step_equals_the_kkt_solve(setup):
-    """HPIPM's step is the solution of the equality-constrained QP's KKT system.
+@pytest.mark.parametrize("qp_solver,condense", [("riccati", True), ("hpipm", False)])
+def test_qp_step_equals_the_kkt_solve(setup, qp_solver, condense):
+    """The RTI's step and multipliers solve the equality-constrained QP's KKT system.
 
     No bounds are active (unconstrained force), so the QP is the linear system
-    [H A^T; A 0] [dw; -lam] = [-grad f; -g]; solved by SuperLU it agrees with HPIPM's
-    interior point to 1e-7 in the scaled variables (HPIPM's residual tolerances, ~1e-8).
+    [H A^T; A 0] [dw; lam] = [-grad f; -g]; solved by SuperLU it agrees with HPIPM's interior
+    point on the uncondensed QP to 1e-7 in the scaled variables (HPIPM's residual tolerances,
+    ~1e-8), and with the Riccati recursion on the condensed QP (a direct solve: measured 5e-11,
+    SuperLU's own round-off on this KKT matrix) to the same bound.
     """
     pr, ref, x0, start, _ = setup
-    rti = RTISolver(pr)
+    rti = RTISolver(pr, qp_solver=qp_solver, condense=condense)
     rti.prepare(ref, start=start, x0_guess=x0)
     w = np.array(start["x"])
     p = pr.arguments(x0, ref, start=start)["p"]
@@ -61,10 +64,74 @@ def test_qp_step_equals_the_kkt_solve(setup):
     grad = np.array(rti._prep(w, p, start["lam_g"])[1]).ravel()
     g = np.array(rti._resid(w, p)[0]).ravel()
     kkt = sps.bmat([[H, A.T], [A, None]]).tocsc()
-    dw = spla.spsolve(kkt, np.concatenate([-grad, -g]))[: pr.nw]
+    sol_kkt = spla.spsolve(kkt, np.concatenate([-grad, -g]))
+    dw, lam = sol_kkt[: pr.nw], sol_kkt[pr.nw:]
     sol = rti.feedback(x0, t0=0.31)
+    assert sol.stats["qp"] == ("riccati" if condense else "hpipm_full")
     assert np.max(np.abs(dw)) > 1e-3  # a real step
     np.testing.assert_allclose(sol.raw["x"] - w, dw, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(sol.raw["lam_g"], lam, rtol=0, atol=1e-6 * np.max(np.abs(lam)))
+
+
+@pytest.mark.parametrize("input_limit", [None, 20.0])
+def test_condensed_step_equals_the_uncondensed_one(setup, input_limit):
+    """The collocation states eliminated per interval (controllers/condensing.py), the QP solved by
+    HPIPM or by the Riccati recursion: the same step and multipliers as HPIPM on the QP as it stands.
+
+    Condensing is an exact elimination, so the steps differ by the QP solvers' tolerances only.
+    Equalities only, HPIPM's interior point ends ~1e-10 from the KKT point (measured 2.4e-10 in the
+    step, 1e-12 relative in the multipliers; allowed 1e-7 and 1e-6). With the limit (20 N, active:
+    the unconstrained plan reaches 22.4 N; the Riccati solver then hands the QP to HPIPM on the
+    condensed QP) both interior points stop at HPIPM's "balance" tolerances with the bounds'
+    complementarity ~1e-8 (measured 6e-6 N in the step of a 20-N force, 1.4e-7 relative in lam_g,
+    1.1e-6 in lam_x; allowed 5e-5, 1e-5 and 1e-5).
+    """
+    atol_x, rtol_lam = (1e-7, 1e-6) if input_limit is None else (5e-5, 1e-5)
+    pr, ref, x0, start, _ = setup
+    full = RTISolver(pr, qp_solver="hpipm", condense=False).solve(x0, ref, t0=0.31, start=start, input_limit=input_limit)
+    assert full.stats["qp"] == "hpipm_full"
+    for qp_solver, used in (("hpipm", "hpipm"), ("riccati", "riccati" if input_limit is None else "hpipm")):
+        sol = rti_solver(pr, qp_solver=qp_solver).solve(x0, ref, t0=0.31, start=start, input_limit=input_limit)
+        assert sol.stats["qp"] == used
+        assert np.max(np.abs(sol.raw["x"] - start["x"])) > 1e-3  # a real step
+        np.testing.assert_allclose(sol.raw["x"], full.raw["x"], rtol=0, atol=atol_x)
+        for lam in ("lam_g", "lam_x"):
+            scale = max(np.max(np.abs(full.raw[lam])), 1e-12)
+            np.testing.assert_allclose(sol.raw[lam], full.raw[lam], rtol=0, atol=rtol_lam * scale)
+        np.testing.assert_allclose(sol.costate, full.costate, rtol=0, atol=rtol_lam * np.max(np.abs(full.costate)))
+        assert abs(sol.objective - full.objective) <= 1e-8 * full.objective
+
+
+def test_small_pivot_falls_back_to_the_uncondensed_qp(setup, monkeypatch):
+    """A collocation matrix whose LU pivot is below PIVOT_MIN is not condensed: that step solves
+    the full QP (forced here by raising the threshold; measured pivots are O(1)), the same step."""
+    from graspsim.controllers import rti as rti_module
+
+    pr, ref, x0, start, _ = setup
+    rti = rti_solver(pr)
+    normal = rti.solve(x0, ref, t0=0.31, start=start)
+    monkeypatch.setattr(rti_module, "PIVOT_MIN", np.inf)
+    forced = rti.solve(x0, ref, t0=0.31, start=start)
+    assert (normal.stats["qp"], forced.stats["qp"]) == ("riccati", "hpipm_full")
+    np.testing.assert_allclose(forced.raw["x"], normal.raw["x"], rtol=0, atol=1e-7)
+
+
+def test_fixed_end_is_condensed_for_hpipm_only():
+    """A fixed end (Eq. 18) adds constraint rows on z_K: the Riccati recursion of the initial-value
+    problem does not cover it (ConfigError naming qp_solver); HPIPM on the condensed QP does, and
+    its step equals the uncondensed one (HPIPM's tolerance, as above)."""
+    sc = Scenario()
+    pr = problem(sc.tissue, sc.weights, 20, TranscriptionOptions(solver="fatrop", warm_start=True, terminal="fixed"))
+    ref = pr.reference_table(sc.reference, 60)[30:50]
+    sol = pr.solve((0.0, 0.0), ref, t0=0.3, x_final=tuple(ref.mesh[-1, :2]))
+    with pytest.raises(ConfigError, match="qp_solver"):
+        RTISolver(pr)
+    x0 = sol.x_mesh[0] + np.array([2e-4, 1e-3])
+    xf = tuple(ref.mesh[-1, :2])
+    a = RTISolver(pr, qp_solver="hpipm").solve(x0, ref, t0=0.3, start=sol.raw, x_final=xf)
+    b = RTISolver(pr, qp_solver="hpipm", condense=False).solve(x0, ref, t0=0.3, start=sol.raw, x_final=xf)
+    assert a.stats["qp"] == "hpipm" and np.max(np.abs(a.raw["x"] - sol.raw["x"])) > 1e-4
+    np.testing.assert_allclose(a.raw["x"], b.raw["x"], rtol=0, atol=1e-7)
 
 
 def test_one_step_from_the_shifted_plan_is_near_the_optimum(setup):
@@ -143,6 +210,12 @@ def test_options_are_validated(setup):
     pr = setup[0]
     with pytest.raises(ConfigError, match="hessian"):
         RTISolver(pr, hessian="bfgs")
+    with pytest.raises(ConfigError, match="qp_solver"):
+        RTISolver(pr, qp_solver="qrqp")
+    with pytest.raises(ConfigError, match="condense"):
+        RTISolver(pr, qp_solver="riccati", condense=False)
+    with pytest.raises(ConfigError, match="rti_qp_solver"):
+        make("mpc", mode="rti", rti_qp_solver="osqp")
     with pytest.raises(ConfigError, match="start"):
         RTISolver(pr).solve((0.0, 0.0), setup[1])
     with pytest.raises(ConfigError, match="mode"):
@@ -202,17 +275,17 @@ def test_mpc_rti_variant_at_1khz_plain_and_compiled_equal():
 
 
 def test_rti_failure_raises_solver_error():
-    """A QP that HPIPM cannot solve in its iteration limit is a SolverError, not a silent plan
+    """A QP that HPIPM (on the condensed QP) cannot solve in its iteration limit is a SolverError, not a silent plan
     (MPC's ``rti_fallback``, on by default, solves that re-plan to convergence instead)."""
     sc = Scenario(reference_spec=SHORT, conventions=COARSE)
     pr = problem(sc.tissue, sc.weights, 100, TranscriptionOptions(solver="fatrop", warm_start=True))
     ref = pr.reference_table(sc.reference, 100)
     sol = pr.solve((0.0, 0.0), ref)
-    rti = RTISolver(pr, qp_max_iter=1)
+    rti = RTISolver(pr, qp_solver="hpipm", qp_max_iter=1)
     with pytest.raises(SolverError):
         rti.solve((0.01, 0.0), ref, start=sol.raw)
     # with the fallback the re-plan is solved to convergence instead, and says so
-    fb = RTISolver(pr, qp_max_iter=1, fallback=True).solve((0.01, 0.0), ref, start=sol.raw)
+    fb = RTISolver(pr, qp_solver="hpipm", qp_max_iter=1, fallback=True).solve((0.01, 0.0), ref, start=sol.raw)
     assert fb.stats["fallback"] and fb.stats["rti_status"] == "Maximum_Iterations_Exceeded"
     assert fb.stats["success"]
 
