@@ -30,13 +30,19 @@ mu_k = -G_c^{-T} (H_cy dy_k + H_cc dzc_k + grad_c + F_c^T lambda_k); the other r
 are the condensed QP's own (the same rows). ``tests/test_rti.py`` checks the step against the
 uncondensed QP.
 
-G_c is factored as L U without pivoting, written out in CasADi SX with its structural and
-constant zeros skipped (of its 36 entries at d = 3, nx = 2, 24 are non-zero and 21 constant):
-half the instructions of ``casadi.solve``'s QR. The scheme's differentiation matrix factors
-stably without pivoting (growth <= 1.45 for Radau and Legendre, d <= 9; smallest pivot >= 0.12
-of its largest entry), and h df/dz perturbs it little at the mesh intervals in use; each
-preparation returns the smallest |pivot| (:attr:`CondensedQP.PIVOT_MIN`: below it the RTI
-solves the uncondensed QP instead).
+G_c is factored as L U without pivoting, written out in CasADi SX once for one interval on
+dense symbols (:func:`_interval_functions`) and inlined on each interval's blocks, where
+CasADi's symbolic evaluation drops the structural and constant zeros again (of G_c's 36
+entries at d = 3, nx = 2, 24 are non-zero and 21 constant): about half the instructions of
+``casadi.solve``'s QR (measured 515 against 892 for E, 643 against 1195 for the transposed
+solve). The scheme's differentiation matrix factors stably without pivoting (growth <= 1.45
+for Radau and Legendre, d <= 9; smallest pivot >= 0.12 of its largest entry), and h df/dz
+perturbs it little at the mesh intervals in use; each preparation returns the smallest
+|pivot| (below :data:`PIVOT_MIN` the RTI solves the uncondensed QP instead).
+
+Cost (MPC's problem, K = 100, d = 3, held correction; one CasADi SX virtual machine call each):
+the preparation ~79,000 instructions (the linearisation itself ~11,000), ~0.12 ms; the
+Riccati forward pass with the recovery ~24,000, ~0.04 ms.
 
 **Riccati.** Without inequality bounds (the default unconstrained force) the condensed QP is
 an equality-constrained linear-quadratic problem, z_{k+1} = A_k z_k + B_k u_k + b_k, z_0 = z0bar,

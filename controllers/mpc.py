@@ -65,10 +65,11 @@ Solve mode (``mode``):
 
 * ``"converged"`` (default): every re-plan solves the NLP to ``tol``;
 * ``"rti"``: the real-time iteration of :mod:`graspsim.controllers.rti`, one SQP step (one
-  HPIPM QP) per re-plan from the previous solution shifted, after a converged first solve;
-  meant for re-planning every few samples (t_a << t_p), where consecutive problems differ
-  little. The registered variant ``mpc_rti`` is this mode re-planning every 1 ms (1 kHz, a
-  surgical robot's servo rate).
+  QP, condensed to the mesh states and the force by :mod:`graspsim.controllers.condensing`,
+  solved by a Riccati recursion, or by HPIPM once an input limit is set) per re-plan from the
+  previous solution shifted, after a converged first solve; meant for re-planning every few
+  samples (t_a << t_p), where consecutive problems differ little. The registered variant
+  ``mpc_rti`` is this mode re-planning every 1 ms (1 kHz, a surgical robot's servo rate).
 
 Re-plan times. ``applied_horizon`` t_a is a whole number of sample periods; a multiple of
 ``control_interval`` h puts every re-plan on the mesh of the first, a shorter one (1 ms
@@ -327,7 +328,7 @@ class MPC(Controller):
         rec = {"t": float(t), "wall_time": st["wall_time"], "iterations": st["iterations"],
                "status": st["status"], "objective": sol.objective, "warm": start is not None,
                "k": int(k), "x0": tuple(float(v) for v in x0)}
-        for key in ("prepare_time", "feedback_time", "qp_time", "qp_iterations", "qp", "fallback"):
+        for key in ("prepare_time", "feedback_time", "qp_time", "cpu_time", "qp_iterations", "qp", "fallback"):
             if key in st:
                 rec[key] = st[key]
         self._keep_plan(sol)

@@ -124,8 +124,10 @@ class RTISolver:
     required: the point to linearise at) and returns the same record; ``stats`` carries the
     ``prepare_time`` and ``feedback_time`` [s] of the two phases, their sum ``wall_time``,
     the QP solver used (``qp``: ``"riccati"``, ``"hpipm"`` or ``"hpipm_full"``), its
-    iterations (1 for the Riccati recursion) and the time of the solver call alone
-    (``qp_time`` [s]: HPIPM's, or the Riccati forward pass and recovery).
+    iterations (1 for the Riccati recursion), the time of the solver call alone
+    (``qp_time`` [s]: HPIPM's, or the Riccati forward pass and recovery) and the thread's CPU
+    time of both phases (``cpu_time`` [s]: the step without the time other processes took the
+    core away, which a loaded machine adds to the wall times).
     """
 
     def __init__(self, problem: CollocationProblem, *, hessian: str = "gauss_newton",
@@ -217,13 +219,13 @@ class RTISolver:
         lbx, ubx = np.asarray(args["lbx"], float), np.asarray(args["ubx"], float)
         bounded = bool(np.isfinite(lbx).any() or np.isfinite(ubx).any())
         ts = self._state()
-        t0 = _time.perf_counter()
+        t0, c0 = _time.perf_counter(), _time.thread_time()
         mode = self._mode(bounded, lbx, ubx, args)
         st = {"w": w, "p": p, "lam_g": lam_g, "lbg": args["lbg"], "ubg": args["ubg"], "ref": ref_samples,
               "lbx": lbx, "ubx": ubx, "bounded": bounded}
         mode = self._linearise(ts, mode, st)
         wall = _time.perf_counter() - t0
-        st["mode"] = mode
+        st["mode"], st["cpu"] = mode, _time.thread_time() - c0
         ts.prepared = st
         return wall
 
@@ -288,7 +290,7 @@ class RTISolver:
         w, p = st["w"], st["p"]
         p[pr.initial_state_parameters] = np.asarray(x0, float)
         mode = st["mode"]
-        c0 = _time.perf_counter()
+        c0, cpu0 = _time.perf_counter(), _time.thread_time()
         if not self.split_exact:  # the linearisation depends on x0: redo it at the true x0
             mode = self._linearise(ts, mode, st)
         qp_iterations, status = 1, "Solve_Succeeded"
@@ -348,11 +350,11 @@ class RTISolver:
             status = _HPIPM_STATUS.get(qst.get("return_status"), f"hpipm status {qst.get('return_status')}")
             qp_iterations = int(qst.get("iter_count", -1))
         w_new = w + dw
-        feedback = _time.perf_counter() - c0
+        feedback, cpu = _time.perf_counter() - c0, _time.thread_time() - cpu0 + st["cpu"]
         stats = {"status": status, "success": status == "Solve_Succeeded",
                  "iterations": 1, "qp_iterations": qp_iterations, "qp": mode, "qp_time": qp_time,
                  "wall_time": prepare_time + feedback, "prepare_time": prepare_time,
-                 "feedback_time": feedback}
+                 "feedback_time": feedback, "cpu_time": cpu}
         if not stats["success"]:
             raise SolverError(f"rti/{mode}", status, f"after {qp_iterations} QP iterations")
         ob = ts.objective

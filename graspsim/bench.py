@@ -249,26 +249,28 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     whole step (``median``, ``p99``), its preparation (linearisation, condensing, the Riccati
     backward pass) and its feedback phase alone (the QP once x0 is known; the preparation can
     run before the sample arrives), and within the feedback the QP solver's call alone
-    (``qp_call``: the Riccati forward pass and recovery, or HPIPM with a bound). ``cost_rel_diff`` and
+    (``qp_call``: the Riccati forward pass and recovery, or HPIPM with a bound); ``cpu_*`` the
+    step's thread CPU time (what is left of the wall time when other processes share the cores). ``cost_rel_diff`` and
     ``plan_max_abs_diff_N`` compare every ``check_every``-th step with the converged solve of
     the very same problem (fatrop from the reference guess, :meth:`MPC.resolve`): what one
     iteration leaves. ``mpc_1ms_run_wall_s`` is the wall time of the closed-loop run
-    (targets: p99 <= 1 ms, run faster than real time). ``n_fallbacks`` counts the re-plans
+    (targets: p99 <= 1 ms, run faster than real time), ``mpc_1ms_run["cpu_s"]`` its CPU time. ``n_fallbacks`` counts the re-plans
     whose QP failed and were solved to convergence instead (excluded from the step times).
     ``rti_qp_variants``: :func:`rti_qp_variants` on ``n_variant_steps`` of the run's re-plans.
     """
     sc = scenario.with_noise(5.0, 5.0, seed=0)
     c = make("mpc_rti", applied_horizon=applied_horizon)
     c.reset(sc)  # builds (and caches) the NLP, the cold solver and the RTI's QP outside the timed run
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = run(c, sc, backend="ode")
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = [i for i, s in enumerate(c.solves) if "qp_iterations" in s]
     walls = np.array([c.solves[i]["wall_time"] for i in steps]) * 1e3
     fb = np.array([c.solves[i]["feedback_time"] for i in steps]) * 1e3
     prep = np.array([c.solves[i]["prepare_time"] for i in steps]) * 1e3
     qpit = np.array([c.solves[i]["qp_iterations"] for i in steps])
     qpt = np.array([c.solves[i].get("qp_time", np.nan) for i in steps]) * 1e3
+    cpu = np.array([c.solves[i].get("cpu_time", np.nan) for i in steps]) * 1e3
     rel, du = [], []
     for i in _checked(c, steps, check_every):
         ref = c.resolve(i, solver="fatrop")
@@ -287,6 +289,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
             "feedback_median": stat(fb, np.median), "feedback_p99": stat(fb, lambda a: np.percentile(a, 99)),
             "prepare_median": stat(prep, np.median), "prepare_p99": stat(prep, lambda a: np.percentile(a, 99)),
             "qp_call_median": stat(qpt, np.median), "qp_call_p99": stat(qpt, lambda a: np.percentile(a, 99)),
+            "cpu_median": stat(cpu, np.median), "cpu_p99": stat(cpu, lambda a: np.percentile(a, 99)),
             "qp_iterations_median": stat(qpit, np.median),
             "cost_rel_diff": float(np.max(rel)) if rel else float("nan"),
             "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
@@ -299,6 +302,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
         },
         "mpc_1ms_run_wall_s": wall,
         "mpc_1ms_run": {"t_final_s": t_final, "real_time_factor": wall / t_final, "J": r.cost.total,
+                        "cpu_s": cpu,  # the process's CPU time: what a loaded machine's wall time hides
                         "n_replans": len(c.solves), "target_wall_s": t_final},
     }
 
@@ -335,12 +339,13 @@ def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200) -> dict[str, 
         t_build = time.perf_counter()
         solver = RTISolver(pr, **kw)
         build = time.perf_counter() - t_build
-        walls, preps, qps, its, Js = [], [], [], [], []
+        walls, cpus, preps, qps, its, Js = [], [], [], [], [], []
         for a, st in zip(args[1:], starts):
             a = dict(a)
             sol = solver.solve(a.pop("x0"), a.pop("ref"), start=st, **a)
             s = sol.stats
             walls.append(s["wall_time"])
+            cpus.append(s["cpu_time"])
             preps.append(s["prepare_time"])
             qps.append(s["qp_time"])
             its.append(s["qp_iterations"])
@@ -348,7 +353,8 @@ def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200) -> dict[str, 
         Js = np.array(Js)
         ref_J = Js if ref_J is None else ref_J
         ms = lambda v, q: float(np.percentile(np.asarray(v) * 1e3, q))
-        out[name] = {"median": ms(walls, 50), "p99": ms(walls, 99), "prepare_median": ms(preps, 50),
+        out[name] = {"median": ms(walls, 50), "p99": ms(walls, 99), "cpu_median": ms(cpus, 50),
+                     "cpu_p99": ms(cpus, 99), "prepare_median": ms(preps, 50),
                      "qp_call_median": ms(qps, 50), "qp_call_p99": ms(qps, 99),
                      "qp_iterations_median": float(np.median(its)),
                      "J_rel_diff_max": float(np.max(np.abs(Js - ref_J) / np.abs(ref_J))), "build_s": build}
