@@ -263,7 +263,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     c.reset(sc)  # builds (and caches) the NLP, the cold solver and the RTI's QP outside the timed run
     t0, c0 = time.perf_counter(), time.process_time()
     r = run(c, sc, backend="ode")
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    wall, run_cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = [i for i, s in enumerate(c.solves) if "qp_iterations" in s]
     walls = np.array([c.solves[i]["wall_time"] for i in steps]) * 1e3
     fb = np.array([c.solves[i]["feedback_time"] for i in steps]) * 1e3
@@ -302,7 +302,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
         },
         "mpc_1ms_run_wall_s": wall,
         "mpc_1ms_run": {"t_final_s": t_final, "real_time_factor": wall / t_final, "J": r.cost.total,
-                        "cpu_s": cpu,  # the process's CPU time: what a loaded machine's wall time hides
+                        "cpu_s": run_cpu,  # the process's CPU time: what a loaded machine's wall time hides
                         "n_replans": len(c.solves), "target_wall_s": t_final},
     }
 
