@@ -16,6 +16,26 @@ with u_k (x_hat_{k+1|k}). The filter state is the flat float64 array
 ``(m, d, alpha, beta, dt, sigma_w^2, sigma_p^2, peak_force)``, so the same
 ``register_jitable`` functions run in Python and inside the compiled loop
 (:data:`controllers.laws.TABLE_EKF`).
+
+**Any believed tissue model** (issue 9, Sec. 2-3): :func:`ekf_n_correct` and
+:func:`ekf_n_predict` are the same filter on the n-state model x = (x1, x2, z_1..z_n) of a
+belief of :mod:`graspsim.tissues` (n = ``n_internal``; law
+:data:`controllers.laws.TABLE_EKF_TISSUE`). The mean is one classical RK4 step of the
+model's dynamics (:func:`graspsim.tissues.dispatch.rk4_step`, the model's own force and
+internal rates, the physics layer's source). The covariance transition is, as above,
+F = I + A dt + (A dt)^2 / 2 with A the Jacobian of the continuous dynamics at the prior mean:
+its jaw rows analytic from Eq. 1 (dx1'/dx = e_2; dx2'/dx = -(dF/dx + d e_2)/m), dF/dx and the
+internal rates' rows by central finite differences of the model's functions (step
+1e-6 max(1, |x_j|); the models give no derivatives, and complex steps do not pass through
+Hunt-Crossley's |x|). This is the 2-state filter's own transition, so on the exponential law
+the generic filter is the specialised one up to the difference error of dF/dx1 (~1e-11
+relative; ``tests/test_belief.py`` checks 1e-9); it differs from the exact Jacobian of the
+RK4 step by O((A dt)^3) (~1e-10 at 0.1 ms). Q = sigma_w^2 G G^T, G = (dt^2/(2m), dt/m,
+dt^2/(2m) dz_i'/dx2): the held force disturbance enters x2, x1 through it, and each z_i
+through its rate's dependence on x2. Filter state ``(x (nx), P (nx^2, row-major), scratch)``
+(:func:`ekf_n_layout`), parameters ``(m, d, dt, sigma_w^2, sigma_p^2, peak_force, model
+index, nx, prm...)``. The exponential belief keeps the specialised 2-state filter (its
+numbers bit for bit).
 """
 
 from __future__ import annotations
@@ -28,6 +48,7 @@ from numba.extending import register_jitable
 from graspsim.errors import require_nonnegative, require_positive
 from graspsim.integrator import rk4_step
 from graspsim.tissue import tissue_stiffness
+from graspsim.tissues import dispatch
 
 N_STATE = 5
 """Length of the filter state: x1, x2, P11, P12, P22."""
@@ -210,3 +231,164 @@ def _filter_loop(*args):
 
 
 _filter_loop_jit = None
+
+
+# ----------------------------------------------------------------------------- n-state filter
+
+FD_STEP = 1e-6
+"""Relative step of the central differences of the model's force and rates (module docstring)."""
+INITIAL_INTERNAL_STD = 1e-6
+"""Std of the initial internal states (their units, N for QLV): the tissue starts at rest, known."""
+EKF_N_HEADER = 9
+"""Parameters before the model's packed ``prm``: m, d, dt, sigma_w^2, sigma_p^2, peak, model, nx, FD step."""
+
+
+def ekf_n_layout(nx: int) -> int:
+    """Length of the n-state filter's state: x (nx), P (nx^2), then scratch (7 nx + 3 nx^2)."""
+    return 8 * nx + 4 * nx * nx
+
+
+@register_jitable
+def ekf_n_correct(params, state, y1):
+    """Measurement update of the n-state filter with the position ``y1`` [m], in place."""
+    nx = int(params[7])
+    r = params[4]
+    po = nx  # P, row-major
+    row = nx + nx * nx + 5 * nx + 3 * nx * nx  # scratch: P's first row before the update
+    s = state[po] + r
+    e = y1 - state[0]
+    for j in range(nx):
+        state[row + j] = state[po + j]
+    for i in range(nx):
+        k = state[row + i] / s  # P_i0 = P_0i before the update (P is symmetric)
+        state[i] = state[i] + k * e
+        for j in range(i, nx):
+            v = state[po + i * nx + j] - k * state[row + j]
+            state[po + i * nx + j] = v
+            state[po + j * nx + i] = v
+
+
+@register_jitable
+def ekf_n_predict(params, state, u):
+    """Time update of the n-state filter over one sample under the held force ``u`` [N], in place."""
+    m, d, dt, qw, umax = params[0], params[1], params[2], params[3], params[5]
+    model = params[6]
+    nx = int(params[7])
+    step = params[8]
+    prm = params[EKF_N_HEADER:]
+    ua = min(max(u, -umax), umax)
+    n2 = nx * nx
+    po = nx
+    wo = nx + n2  # RK4 work (5 nx)
+    ao = wo + 5 * nx  # A, then F (nx^2 each)
+    fo = ao + n2
+    bo = fo + n2  # F P
+    xo = bo + n2  # perturbed state (nx)
+    ro = xo + nx  # rates at +step (nx), at -step (nx)
+    # A: the Jacobian of the continuous dynamics at the prior mean (module docstring)
+    for j in range(nx):
+        for i in range(nx):
+            state[xo + i] = state[i]
+        e = step * max(1.0, abs(state[j]))
+        state[xo + j] = state[j] + e
+        zp = state[xo + 2:xo + nx]
+        fp = dispatch.force(model, state[xo], state[xo + 1], zp, prm)
+        for i in range(nx - 2):
+            state[ro + i] = dispatch.internal_rate(model, i, state[xo], state[xo + 1], zp, prm)
+        state[xo + j] = state[j] - e
+        fm = dispatch.force(model, state[xo], state[xo + 1], zp, prm)
+        state[ao + j] = 1.0 if j == 1 else 0.0
+        state[ao + nx + j] = -((fp - fm) / (2.0 * e) + (d if j == 1 else 0.0)) / m
+        for i in range(nx - 2):
+            rm = dispatch.internal_rate(model, i, state[xo], state[xo + 1], zp, prm)
+            state[ao + (2 + i) * nx + j] = (state[ro + i] - rm) / (2.0 * e)
+    # F = I + A dt + (A dt)^2 / 2
+    h2 = 0.5 * dt * dt
+    for i in range(nx):
+        for j in range(nx):
+            a2 = 0.0
+            for k in range(nx):
+                a2 += state[ao + i * nx + k] * state[ao + k * nx + j]
+            state[fo + i * nx + j] = (1.0 if i == j else 0.0) + dt * state[ao + i * nx + j] + h2 * a2
+    # B = F P, then P = B F^T + qw G G^T (upper triangle, mirrored)
+    for i in range(nx):
+        for j in range(nx):
+            b = 0.0
+            for k in range(nx):
+                b += state[fo + i * nx + k] * state[po + k * nx + j]
+            state[bo + i * nx + j] = b
+    g0 = h2 / m
+    for i in range(nx):
+        gi = g0 if i == 0 else (dt / m if i == 1 else g0 * state[ao + i * nx + 1])
+        for j in range(i, nx):
+            gj = g0 if j == 0 else (dt / m if j == 1 else g0 * state[ao + j * nx + 1])
+            p = 0.0
+            for k in range(nx):
+                p += state[bo + i * nx + k] * state[fo + j * nx + k]
+            p = p + qw * gi * gj
+            state[po + i * nx + j] = p
+            state[po + j * nx + i] = p
+    # the mean: one RK4 step of the model under the applied force
+    dispatch.rk4_step(model, nx, state[0:nx], ua, dt, m, d, prm, state[wo:wo + 5 * nx])
+
+
+def ekf_n_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
+    """The n-state filter's parameters for ``scenario``'s belief (any :mod:`graspsim.tissues` model)."""
+    sw, sp = settings.resolve(scenario)
+    rec = scenario.belief_record
+    m, d, _, _, peak = scenario.belief.as_array()  # the model, never the plant (presets)
+    head = [m, d, scenario.conventions.sample_period, sw**2, sp**2, peak,
+            float(dispatch.index_of(rec)), float(2 + rec.n_internal), FD_STEP]
+    return np.concatenate([np.array(head, dtype=np.float64), rec.packed()])
+
+
+def ekf_n_initial_state(settings: EKFSettings, nx: int, x0=None) -> np.ndarray:
+    """The n-state filter's state at the start: x0 (default rest) with the settings' initial std."""
+    state = np.zeros(ekf_n_layout(nx))
+    if x0 is not None:
+        state[:nx] = x0
+    std = np.concatenate([settings.initial_std, np.full(nx - 2, INITIAL_INTERNAL_STD)])
+    state[nx:nx + nx * nx] = np.diag(std**2).ravel()
+    return state
+
+
+class ExtendedKalmanFilterN:
+    """The n-state EKF of ``scenario``'s belief: ``update(y1, u)`` each sample (like :class:`ExtendedKalmanFilter`)."""
+
+    def __init__(self, scenario, settings: EKFSettings = EKFSettings()) -> None:
+        self.settings = settings
+        self.params = ekf_n_params(scenario, settings)
+        self.nx = int(self.params[7])
+        self.state = ekf_n_initial_state(settings, self.nx)
+
+    def correct(self, y1: float) -> np.ndarray:
+        ekf_n_correct(self.params, self.state, float(y1))
+        return self.state[: self.nx].copy()
+
+    def predict(self, u: float) -> None:
+        ekf_n_predict(self.params, self.state, float(u))
+
+    def update(self, y1: float, u: float) -> np.ndarray:
+        x = self.correct(y1)
+        self.predict(u)
+        return x
+
+    @property
+    def covariance(self) -> np.ndarray:
+        nx = self.nx
+        return self.state[nx:nx + nx * nx].reshape(nx, nx).copy()
+
+
+def estimator(scenario, settings: EKFSettings = EKFSettings()):
+    """(law kind, params, initial state, correct) of the EKF of ``scenario``'s belief.
+
+    The exponential belief: the specialised 2-state filter (:data:`laws.TABLE_EKF`, its numbers
+    bit for bit); any other: the n-state filter (:data:`laws.TABLE_EKF_TISSUE`). ``correct`` is the
+    measurement update of that filter; ``state[:nx]`` is the estimate (x1, x2, z...).
+    """
+    from graspsim.controllers import laws  # laws imports this module
+
+    if scenario.model_tissue is None:
+        return laws.TABLE_EKF, ekf_params(scenario, settings), initial_state(settings), ekf_correct
+    params = ekf_n_params(scenario, settings)
+    return laws.TABLE_EKF_TISSUE, params, ekf_n_initial_state(settings, int(params[7])), ekf_n_correct

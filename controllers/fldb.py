@@ -16,6 +16,15 @@ It is evaluated at each sample t_k on the measured (y1, y2) and held over the
 period, so the sampled closed loop follows T(s) up to an O(dt) error.
 
 Layout handed to the law: params = (m, d, alpha, beta, a1, a2, a3), row = (r(t_k),).
+
+Any believed tissue model (issue 9, Sec. 3; law :func:`controllers.laws.fldb_tissue_law`):
+u = m nu + d x2 + F(x1, x2, z_hat), the model's force of :mod:`graspsim.tissues`, where z_hat,
+the model's internal states (QLV's memory), is an open-loop observer carried in the law's
+state: each sample, after the force is chosen, one RK4 step of the model's n-state plant from
+the measured (y1, y2) and z_hat under the applied force gives the next z_hat. With the model
+equal to the truth, no noise and one physics step per sample, that is the plant's own RK4
+step, so z_hat is the tissue's z to round-off and the linearization is exact, as on the
+exponential (``tests/test_belief.py`` checks T(s)). The exponential belief keeps the law above.
 """
 
 from __future__ import annotations
@@ -27,6 +36,7 @@ import numpy as np
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.errors import ConfigError, require_positive
+from graspsim.tissues import dispatch
 
 
 @dataclass(frozen=True)
@@ -60,6 +70,7 @@ class FLDB(Controller):
         self.options = FLDBOptions(settling_time if settling_time is not None else o.settling_time)
         self._params = np.zeros(7)
         self._state = np.zeros(1)
+        self._kind, self._law = laws.FLDB, laws.fldb_law
         self._table = np.zeros((0, 1))
 
     @property
@@ -75,20 +86,32 @@ class FLDB(Controller):
                 conv.measurement,
                 'allowed: "position_velocity" for FLDB (Eq. 8 feeds back the measured velocity x2)',
             )
+        if scenario.model_tissue is not None:
+            dispatch.index_of(scenario.model_tissue)
 
     def reset(self, scenario) -> None:
         self.check(scenario)
         n = scenario.n_samples
         self._table = np.ascontiguousarray(scenario.reference_samples().x1r[:n, None])
-        m, d, alpha, beta, _ = scenario.belief.as_array()  # the model, never the plant (presets)
-        self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
-        self._state = np.zeros(1)
+        m, d, alpha, beta, peak = scenario.belief.as_array()  # the model, never the plant (presets)
+        rec = scenario.model_tissue
+        if rec is None:  # the exponential law: Eq. 8 as the paper writes it
+            self._kind, self._law = laws.FLDB, laws.fldb_law
+            self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
+            self._state = np.zeros(1)
+        else:
+            nx = 2 + rec.n_internal
+            head = [m, d, *self.coefficients, peak, scenario.conventions.sample_period,
+                    float(dispatch.index_of(rec)), float(nx)]
+            self._kind, self._law = laws.FLDB_TISSUE, laws.fldb_tissue_law
+            self._params = np.concatenate([np.array(head, dtype=float), rec.packed()])
+            self._state = np.zeros(rec.n_internal + 6 * nx)  # z_hat = 0: the tissue at rest
 
     def act(self, k, t, y) -> float:
-        return laws.fldb_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
+        return self._law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
 
     def compiled(self, k, t, y) -> CompiledLaw:
-        return CompiledLaw(laws.FLDB, self._params, self._state, self._table, self._table.shape[0])
+        return CompiledLaw(self._kind, self._params, self._state, self._table, self._table.shape[0])
 
     def info(self) -> dict:
         a1, a2, a3 = self.coefficients

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from numba.extending import register_jitable
 
-from graspsim.controllers.estimators import ekf_correct, ekf_predict
+from graspsim.controllers.estimators import ekf_correct, ekf_n_correct, ekf_n_predict, ekf_predict
 from graspsim.controllers.identification import ident_correct, ident_parameters, ident_predict, ident_state
 from graspsim.tissue import inverse_dynamics
+from graspsim.tissues import dispatch
 
 TABLE = 0
 """u_k = table[k, 0]: feedforward, optimal open loop, one MPC plan."""
@@ -23,6 +24,10 @@ TABLE_EKF = 3
 """u_k = table[k, 0] while an EKF (:mod:`graspsim.controllers.estimators`) tracks the state: MPC with estimator="ekf"."""
 FLDB_ADAPTIVE = 4
 """Eq. 8 with the current estimates of an online estimator (:mod:`graspsim.controllers.fldb_adaptive`)."""
+FLDB_TISSUE = 5
+"""FLDB on any believed tissue model, with an open-loop observer of its internal states (:func:`fldb_tissue_law`)."""
+TABLE_EKF_TISSUE = 6
+"""TABLE_EKF with the n-state EKF of any believed tissue model (:func:`table_ekf_tissue_law`)."""
 
 
 @register_jitable(inline="always")
@@ -106,12 +111,58 @@ def fldb_adaptive_law(params, state, row, y1, y2):
     return u
 
 
-KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF", FLDB_ADAPTIVE: "FLDB_ADAPTIVE"}
+FLDB_TISSUE_HEADER = 9
+"""Parameters of :func:`fldb_tissue_law` before the model's packed ``prm``."""
+
+
+@register_jitable
+def fldb_tissue_law(params, state, row, y1, y2):
+    """Eq. 8 on any tissue model: u = m (a1 x1 + a2 x2 + a3 r) + d x2 + F(x1, x2, z_hat).
+
+    params = (m, d, a1, a2, a3, peak_force, dt, model index, nx, prm...) (model of
+    :data:`graspsim.tissues.dispatch.INDEXED`, nx = 2 + n); state = (z_hat (n), x (nx),
+    RK4 work (5 nx)); row = (r,). z_hat, the model's internal states, is an open-loop observer
+    of the tissue's memory: after the force is chosen, one RK4 step of the model's n-state
+    plant from (y1, y2, z_hat) under the applied force (limited to +-peak) over the sample
+    period gives the next z_hat (:func:`graspsim.tissues.dispatch.rk4_step`, the plant's source).
+    """
+    m, d, a1, a2, a3 = params[0], params[1], params[2], params[3], params[4]
+    umax, dt, model = params[5], params[6], params[7]
+    nx = int(params[8])
+    n = nx - 2
+    prm = params[FLDB_TISSUE_HEADER:]
+    v = a1 * y1 + a2 * y2 + a3 * row[0]
+    u = m * v + d * y2 + dispatch.force(model, y1, y2, state[0:n], prm)
+    if n > 0:
+        x = state[n:n + nx]
+        x[0] = y1
+        x[1] = y2
+        for i in range(n):
+            x[2 + i] = state[i]
+        ua = min(max(u, -umax), umax)
+        dispatch.rk4_step(model, nx, x, ua, dt, m, d, prm, state[n + nx:n + 6 * nx])
+        for i in range(n):
+            state[i] = x[2 + i]
+    return u
+
+
+@register_jitable
+def table_ekf_tissue_law(params, state, row, y1, y2):
+    """The planned force, with the n-state EKF corrected by y1 and predicted under that force."""
+    ekf_n_correct(params, state, y1)
+    u = row[0]
+    ekf_n_predict(params, state, u)
+    return u
+
+
+KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF", FLDB_ADAPTIVE: "FLDB_ADAPTIVE",
+         FLDB_TISSUE: "FLDB_TISSUE", TABLE_EKF_TISSUE: "TABLE_EKF_TISSUE"}
 """Every law kind :func:`evaluate` knows, by number."""
 
-ALLOWED_KINDS = "allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE)"
+ALLOWED_KINDS = ("allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE), 5 (FLDB_TISSUE), "
+                 "6 (TABLE_EKF_TISSUE)")
 
-UNKNOWN_KIND = "unknown law kind; allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE)"
+UNKNOWN_KIND = "unknown law kind; " + ALLOWED_KINDS
 """The error of :func:`evaluate`: one constant string, because numba before 0.68 cannot lower a
 message built at run time inside compiled code (the runner names the offending kind before the
 loop starts, :func:`graspsim.runner.run`)."""
@@ -134,4 +185,8 @@ def evaluate(kind, params, state, row, y1, y2):
         return table_ekf_law(params, state, row, y1, y2)
     if kind == FLDB_ADAPTIVE:
         return fldb_adaptive_law(params, state, row, y1, y2)
+    if kind == FLDB_TISSUE:
+        return fldb_tissue_law(params, state, row, y1, y2)
+    if kind == TABLE_EKF_TISSUE:
+        return table_ekf_tissue_law(params, state, row, y1, y2)
     raise ValueError(UNKNOWN_KIND)

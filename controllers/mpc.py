@@ -88,7 +88,7 @@ import numpy as np
 
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
-from graspsim.controllers.estimators import EKFSettings, ekf_correct, ekf_params, initial_state
+from graspsim.controllers.estimators import EKFSettings, estimator
 from graspsim.controllers.rti import HESSIANS, QP_SOLVERS, rti_solver
 from graspsim.controllers.transcription import (
     SOLVERS,
@@ -117,6 +117,18 @@ def _intervals(field: str, horizon: float, control_interval: float) -> int:
     except ConfigError:
         raise ConfigError(field, horizon,
                           f"allowed: a whole multiple of control_interval = {control_interval:g} s") from None
+
+
+def refuse_n_state_belief(name: str, scenario) -> None:
+    """OLOPT and MPC plan on the 2-state exponential model: refuse another believed law, before any run.
+
+    (The n-state CasADi transcription lifts this; the EKF of MPC already takes any model.)
+    """
+    rec = scenario.model_tissue
+    if rec is not None:
+        raise ConfigError("--model-tissue", rec.model,
+                          f"allowed: exponential for {name} (its CasADi plan is 2-state; "
+                          "fldb, feedforward and pid take any model)")
 
 
 @register("mpc")
@@ -240,6 +252,7 @@ class MPC(Controller):
                               "allowed: 'ekf' when only the position is measured")
         samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
         self._samples_per_replan(scenario.conventions.sample_period)
+        refuse_n_state_belief(self.name, scenario)
 
     def _samples_per_replan(self, dt: float) -> int:
         """t_a / dt as a whole number, or ConfigError naming ``applied_horizon``."""
@@ -283,10 +296,9 @@ class MPC(Controller):
         self.plan_index = []
         self.plan_states = []
         self._plan_state_every = 1
-        if self.estimator == "ekf":
-            self._kind = laws.TABLE_EKF
-            self._params = ekf_params(scenario, self.ekf)
-            self._state = initial_state(self.ekf)  # x(0) = 0, Sec. V
+        if self.estimator == "ekf":  # the 2-state filter, or the n-state one of a non-exponential belief
+            self._kind, self._params, self._state, self._correct = estimator(scenario, self.ekf)  # x(0) = 0, Sec. V
+            self._initial = self._state.copy()
         else:
             self._kind = laws.TABLE
             self._params = np.zeros(1)
@@ -295,7 +307,7 @@ class MPC(Controller):
     def _estimate(self, y) -> np.ndarray:
         if self.estimator == "ekf":
             s = self._state.copy()  # the law applies this very correction at this sample
-            ekf_correct(self._params, s, float(y[0]))
+            self._correct(self._params, s, float(y[0]))
             return s[:2]
         return np.array([y[0], y[1]], dtype=float)
 
@@ -411,6 +423,8 @@ class MPC(Controller):
             self._plan(k, t, y)
         if self._kind == laws.TABLE_EKF:
             return laws.table_ekf_law(self._params, self._state, self._table[k], y[0], y[1])
+        if self._kind == laws.TABLE_EKF_TISSUE:
+            return laws.table_ekf_tissue_law(self._params, self._state, self._table[k], y[0], y[1])
         return laws.table_law(self._params, self._state, self._table[k], y[0], y[1])
 
     def compiled(self, k, t, y) -> CompiledLaw:
@@ -435,7 +449,7 @@ class MPC(Controller):
         }
         if self.estimator == "ekf" and self.solves:
             out["ekf_params"] = self._params.copy()
-            out["ekf_initial_state"] = initial_state(self.ekf)
+            out["ekf_initial_state"] = self._initial.copy()
         return out
 
     def info(self) -> dict[str, Any]:

@@ -39,6 +39,7 @@ import numpy as np
 from graspsim import heap
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.mpc import refuse_n_state_belief
 from graspsim.controllers.transcription import (
     CollocationProblem,
     CollocationSolution,
@@ -135,6 +136,7 @@ class OptimalOpenLoop(Controller):
         self.solution: dict | None = None
 
     def check(self, scenario) -> None:
+        refuse_n_state_belief(self.name, scenario)
         samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
         samples_per_interval(scenario.reference_spec.t_final, self.transcription.control_interval)
 

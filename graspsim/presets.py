@@ -36,6 +36,10 @@ None: equal to the truth, the paper's case). The rule:
   maximum position); PID models nothing. ``tests/test_mismatch.py`` fails if any
   controller's law or plan depends on the truth's parameters.
 * The plant (``graspsim/plants``), the noise and the cost read ``tissue``.
+* The laws are records of :mod:`graspsim.tissues`: the truth's ``plant_tissue``
+  (:attr:`Scenario.plant_record`, dropped by :meth:`Scenario.for_controllers`), the
+  belief's ``model_tissue`` (:attr:`Scenario.belief_record`, kept); None is the exponential
+  law of ``tissue`` / ``belief``. Both are in :meth:`Scenario.as_dict`.
 
 The belief's peak force is the actuator's, the truth's (the limit is part of the
 task): a model given with another peak force takes the truth's.

@@ -213,7 +213,7 @@ def test_cell_truth_scales_the_model():
     ["--beta-scale", "3:1:4"],
     ["--model-alpha", "-1"],
     ["--model-beta", "0"],
-    ["--model-tissue", "qlv"],
+    ["--model-tissue", "qlv", "--model-param", "tau=0,5"],
     ["--model-tissue", "nonsense"],
     ["--controllers", "pid,nope"],
 ])
@@ -239,7 +239,7 @@ def test_model_options_from_flags_and_toml(tmp_path):
     cfg.write_text('[tissue]\nalpha = 30.0\n[model.tissue]\nname = "exponential"\nbeta = 10.0\n')
     s = scenario_from_args(p.parse_args(["run", "--config", str(cfg), "--model-mass", "4"]))
     assert (s.tissue.alpha, s.belief.alpha, s.belief.beta, s.belief.mass, s.tissue.beta) == (30.0, 30.0, 10.0, 4.0, 15.0)
-    for text in ('[model.tissue]\npeak_force = 3.0\n', '[model.tissue]\nname = "qlv"\n', '[model]\nalpha = 3.0\n',
+    for text in ('[model.tissue]\npeak_force = 3.0\n', '[model.tissue]\nname = "nonsense"\n', '[model]\nalpha = 3.0\n',
                  '[model.tissue]\nalpha = -3.0\n'):
         cfg.write_text(text)
         with pytest.raises(ConfigError):

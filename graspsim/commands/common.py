@@ -78,7 +78,10 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
                        help=f"tissue {f.name} (default {f.default})")
     m = p.add_argument_group("the controllers' model of the tissue (default: the plant's, i.e. no mismatch)")
     m.add_argument("--model-tissue", dest="model_tissue", metavar="NAME",
-                   help="the model's tissue law: " + " | ".join(MODEL_TISSUES) + " (default exponential)")
+                   help="the model's tissue law: " + ", ".join(tissue_models.names()) + " (default exponential; "
+                        "its alpha and beta are --model-alpha and --model-beta)")
+    m.add_argument("--model-param", dest="model_tissue_params", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of the model's tissue law, repeatable, as --tissue-param: k=400, g=0.3,0.2")
     for name in MODEL_FIELDS:
         m.add_argument(f"--model-{name.replace('_', '-')}", dest=f"model:{name}", type=number,
                        help=f"the controllers' {name} (default: the plant's)")
@@ -101,26 +104,25 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
 
 MODEL_FIELDS = ("mass", "damping", "alpha", "beta")
 """Parameters of the controllers' (exponential) model; its peak force is the actuator's, the plant's."""
-MODEL_TISSUES = ("exponential",)
-"""Tissue laws the controllers can model today (the n-state models are not wired into the laws yet)."""
 MODEL_TABLE = "model"
 """The ``--config`` table of the controllers' model: ``[model.tissue]``."""
 
 
 def check_model_tissue(name: str, field: str = "--model-tissue") -> str:
-    """Refuse a model tissue law the controllers cannot use (only the exponential, today)."""
-    if name in MODEL_TISSUES:
+    """Refuse a model tissue law the controllers cannot believe: a name the laws do not index."""
+    from graspsim.tissues import dispatch
+
+    if name in dispatch.INDEXED:
         return name
-    from graspsim import tissues
-
-    if name in tissues.names():
-        raise ConfigError(field, name, "allowed: exponential (the controllers cannot model "
-                          f"{name} tissue yet: the n-state models are not wired into the laws)")
-    raise ConfigError(field, name, "allowed: " + ", ".join(MODEL_TISSUES))
+    raise ConfigError(field, name, "allowed: " + ", ".join(dispatch.INDEXED))
 
 
-def _model_table(data: dict) -> dict:
-    """The ``[model.tissue]`` table of a ``--config`` file, checked: {parameter: value}."""
+def _model_table(data: dict) -> tuple[dict, str | None, dict]:
+    """The ``[model.tissue]`` table of a ``--config`` file, checked: (jaw and alpha/beta values, law, law params).
+
+    ``model = NAME`` (or ``name = NAME``) is the law; mass, damping, alpha, beta the belief's
+    jaw and exponential parameters; any other key a parameter of the law (checked later).
+    """
     table = data.get(MODEL_TABLE, {})
     if not isinstance(table, dict) or set(table) - {"tissue"}:
         raise ConfigError(f"--config [{MODEL_TABLE}]", sorted(table) if isinstance(table, dict) else table,
@@ -128,16 +130,15 @@ def _model_table(data: dict) -> dict:
     tis = table.get("tissue", {})
     if not isinstance(tis, dict):
         raise ConfigError("--config [model.tissue]", tis, "allowed: a table of the model's parameters")
-    allowed = ("name", *MODEL_FIELDS)
-    out = {}
+    out, law, params = {}, None, {}
     for key, value in tis.items():
-        if key not in allowed:
-            raise ConfigError("--config [model.tissue]", key, "allowed keys: " + ", ".join(allowed))
-        if key == "name":
-            check_model_tissue(value, "--config [model.tissue] name")
-        else:
+        if key in ("model", "name"):
+            law = check_model_tissue(value, f"--config [model.tissue] {key}")
+        elif key in MODEL_FIELDS:
             out[key] = value
-    return out
+        else:
+            params[key] = value
+    return out, law, params
 
 
 def model_from(truth: TissueParams, model_kw: dict) -> TissueParams | None:
@@ -163,12 +164,16 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     ref_kw: dict = {}
     conv_kw: dict = {}
     weight_kw: dict = {}
+    model_law, model_params, model_where = None, {}, "--model-param"
     if getattr(args, "model_tissue", None) is not None:
         check_model_tissue(args.model_tissue)
     if getattr(args, "config", None) is not None:
         data = load_config(args.config)
         known = {"tissue": TissueParams, "reference": ReferenceSpec, "conventions": type(conv), "weights": CostWeights}
-        model_kw.update(_model_table(data))
+        jaw_kw, model_law, model_params = _model_table(data)
+        model_kw.update(jaw_kw)
+        if model_law is not None or model_params:
+            model_where = "--config [model.tissue]"
         for table, value in data.items():
             if table in (CONTROLLER_TABLE, MODEL_TABLE, PLANT_TABLE):
                 continue  # read by controller_tables(), _model_table() and plant_tissue_from()
@@ -191,10 +196,12 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             target[name] = value
     noise = NoiseSpec(getattr(args, "input_noise", 0.0), getattr(args, "output_noise", 0.0))
     truth = TissueParams(**tissue_kw)
+    model = model_from(truth, model_kw)
     scenario = Scenario(
         tissue=truth,
-        model=model_from(truth, model_kw),
+        model=model,
         plant_tissue=plant_tissue_from(args, truth),
+        model_tissue=model_tissue_from(args, truth if model is None else model, model_law, model_params, model_where),
         weights=CostWeights(**weight_kw),
         reference_spec=ReferenceSpec(**ref_kw),
         conventions=replace(conv, **conv_kw),
@@ -209,13 +216,13 @@ PLANT_TABLE = "plant"
 """The ``--config`` table of the plant: ``[plant.tissue]`` with ``model = NAME`` and its parameters."""
 
 
-def _tissue_value(item: str, text: str):
+def _tissue_value(item: str, text: str, flag: str = "--tissue-param"):
     """A ``--tissue-param`` value: a number, or comma-separated numbers (a list)."""
     parts = [t.strip() for t in text.split(",")]
     try:
         values = [float(t) for t in parts]
     except ValueError:
-        raise ConfigError("--tissue-param", item, "allowed: KEY=NUMBER or KEY=N1,N2,... (e.g. tau=0.5,5)") from None
+        raise ConfigError(flag, item, "allowed: KEY=NUMBER or KEY=N1,N2,... (e.g. tau=0.5,5)") from None
     return values[0] if len(values) == 1 else tuple(values)
 
 
@@ -256,6 +263,41 @@ def plant_tissue_from(args: argparse.Namespace, jaw: TissueParams):
             raise ConfigError(where, key, f"allowed: a parameter of {model.name}: {', '.join(allowed) or 'none'}")
     shared = {k: getattr(jaw, k) for k in ("alpha", "beta") if k in model.parameter_names()}
     return model.make(**shared, **params)
+
+
+def model_tissue_from(args: argparse.Namespace, belief: TissueParams, name: str | None = None,
+                      params: dict | None = None, where: str = "--model-param"):
+    """The belief's tissue record of ``--model-tissue``/``--model-param`` over ``[model.tissue]``; None: exponential.
+
+    Mirrors :func:`plant_tissue_from`: alpha and beta of a model that has them are the belief's
+    (``--model-alpha``, ``--model-beta``, else the plant's), so giving them as parameters is refused.
+    """
+    params = dict(params or {})
+    if getattr(args, "model_tissue", None) is not None:
+        if name is not None and args.model_tissue != name:
+            params, where = {}, "--model-param"  # another law than the file's: its parameters do not apply
+        name = args.model_tissue
+    for item in getattr(args, "model_tissue_params", None) or []:
+        key, eq, text = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError("--model-param", item, "allowed: KEY=VALUE, e.g. tau=0.5,5")
+        params[key.strip()] = _tissue_value(item, text, "--model-param")
+        where = "--model-param"
+    if name is None and not params:
+        return None
+    model = tissue_models.get(tissue_models.DEFAULT if name is None else check_model_tissue(name))
+    allowed = [k for k in model.parameter_names() if k not in ("alpha", "beta")]
+    for key in params:
+        if key in ("alpha", "beta") and key in model.parameter_names():
+            raise ConfigError(where, key, f"allowed: {', '.join(allowed) or 'none'} "
+                              "(alpha and beta are --model-alpha, --model-beta)")
+        if key not in model.parameter_names():
+            raise ConfigError(where, key, f"allowed: a parameter of {model.name}: {', '.join(allowed) or 'none'}")
+    shared = {k: getattr(belief, k) for k in ("alpha", "beta") if k in model.parameter_names()}
+    try:
+        return model.make(**shared, **params)
+    except ConfigError as exc:  # name the belief's parameter, not the plant's
+        raise ConfigError(exc.field.replace("tissue.", "model.tissue.", 1), exc.value, exc.allowed) from None
 
 
 CONTROLLER_TABLE = "controller"

@@ -65,6 +65,8 @@ def summary(rollout, scenario, spec) -> dict:
         "conventions": scenario.as_dict()["conventions"],
         "tissue": scenario.as_dict()["tissue"],  # the plant's (truth)
         "model": scenario.as_dict()["model"],  # the controllers' (belief)
+        "plant_tissue": scenario.plant_record.to_dict(),  # the truth's tissue law
+        "model_tissue": scenario.belief_record.to_dict(),  # the belief's tissue law
         "cost_convention": rollout.cost_convention,
         "J": rollout.cost.total,
         "cost": rollout.cost.as_dict(),

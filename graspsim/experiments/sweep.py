@@ -212,6 +212,8 @@ class SweepPlan:
         base = Scenario(
             tissue=self.scenario.tissue,
             model=self.scenario.model,
+            plant_tissue=self.scenario.plant_tissue,
+            model_tissue=self.scenario.model_tissue,
             weights=self.scenario.weights,
             reference_spec=self.scenario.reference_spec,
             conventions=self.scenario.conventions,
