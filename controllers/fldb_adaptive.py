@@ -100,6 +100,9 @@ class AdaptiveFLDB(Controller):
                               'allowed: "position_velocity" for fldb-adaptive with state_feedback="measurement" '
                               '(Eq. 8 feeds back x2); or state_feedback="estimate" with the EKF')
         estimator_arrays(self.estimator, scenario, ekf=self.ekf, rls=self.rls)  # refuses bad settings
+        if scenario.model_tissue is not None:  # it learns alpha, beta of the exponential law
+            raise ConfigError("--model-tissue", scenario.model_tissue.model,
+                              "allowed: exponential for fldb-adaptive (it identifies alpha, beta of Eq. 1)")
 
     def reset(self, scenario) -> None:
         self.check(scenario)

@@ -88,6 +88,7 @@ def test_cli_model_tissue_flags_and_toml(tmp_path):
     (["--model-tissue", "qlv", "--controller", "olopt"], "--model-tissue: got 'qlv'; allowed: exponential for olopt"),
     (["--model-tissue", "qlv", "--controller", "mpc"], "--model-tissue: got 'qlv'; allowed: exponential for mpc"),
     (["--model-tissue", "qlv", "--controller", "mpc_rti"], "allowed: exponential for mpc_rti"),
+    (["--model-tissue", "qlv", "--controller", "fldb-adaptive"], "allowed: exponential for fldb-adaptive"),
 ])
 def test_bad_belief_input_is_one_line_and_exit_2(argv, needle, tmp_path, capsys):
     from graspsim.cli import main
