@@ -281,3 +281,106 @@ def test_tiny_mismatch_map_writes_and_resumes(tmp_path, capsys):
     res2 = json.loads((out / "results.json").read_text())
     assert res2["sweep"]["resumed_from"] == 16
     assert res2["cells_measured"] == cells
+
+
+# ------------------------------------------------------------------ the QLV form (--tissue qlv)
+def _qlv_scenario(**kw):
+    from graspsim import tissues
+
+    return Scenario(plant_tissue=tissues.make("qlv"), conventions=Conventions(sample_period=1e-3), **kw)
+
+
+def test_parse_fractions():
+    v = mismatch.parse_fractions("0:0.8:5", "--relaxation")
+    assert v == (0.0, 0.2, 0.4, 0.6, 0.8)  # linear, inclusive, 0 allowed
+    assert mismatch.parse_fractions("0.5", "x") == (0.5,)
+    for bad in ("0:1:3", "-0.1:0.5:3", "0.5:0.2:3", "1", "0:0.5", "x", "nan", "0.2,0.2", "0:0.5:0"):
+        with pytest.raises(ConfigError):
+            mismatch.parse_fractions(bad, "--relaxation")
+
+
+def test_qlv_cell_scales_every_tau_and_keeps_the_proportions():
+    s = _qlv_scenario()
+    c = mismatch.qlv_cell_scenario(s, 10.0, 0.8)
+    rec = c.plant_tissue
+    assert rec.tau == (5.0, 50.0)  # the defaults (0.5 s, 5 s) times 10
+    assert rec.g == pytest.approx((0.48, 0.32), rel=1e-15)  # 0.3 : 0.2 kept, summing to 0.8
+    assert rec.g_inf == pytest.approx(0.2, rel=1e-14)
+    assert (rec.alpha, rec.beta) == (s.tissue.alpha, s.tissue.beta) and c.belief == s.tissue
+    assert c.for_controllers().plant_tissue is None  # the controllers get the exponential belief only
+    with pytest.raises(ConfigError):
+        mismatch.qlv_base(Scenario())  # the exponential plant has no relaxation to scale
+
+
+def test_zero_relaxation_is_the_exponential_plant():
+    """R = 0 leaves g_inf = 1: F = F_e exactly, so J equals the exponential plant's (same seed, same
+    controller) to round-off. The 4-state RK4 does the 2-state one's arithmetic plus zero terms, so
+    the tolerance is 1e-12 relative (it is met exactly on this machine)."""
+    from graspsim.runner import run
+
+    q = mismatch.qlv_cell_scenario(_qlv_scenario(), 3.0, 0.0).with_noise(5.0, 5.0, 3)
+    e = mismatch.cell_scenario(Scenario(conventions=Conventions(sample_period=1e-3)), 1.0, 1.0).with_noise(5.0, 5.0, 3)
+    for name in ("pid", "fldb"):
+        jq, je = run(make(name), q).costs, run(make(name), e).costs
+        for conv in ("measured", "true"):
+            assert jq[conv].total == pytest.approx(je[conv].total, rel=1e-12, abs=0.0)
+    # and relaxation makes a difference the test can see
+    r = mismatch.qlv_cell_scenario(_qlv_scenario(), 1.0, 0.5).with_noise(5.0, 5.0, 3)
+    assert run(make("fldb"), r).costs["true"].total > 1.01 * run(make("fldb"), e).costs["true"].total
+
+
+@pytest.mark.parametrize("argv", [
+    ["--tissue", "qlv", "--relaxation", "0:1:3"],
+    ["--tissue", "qlv", "--relaxation", "-0.1"],
+    ["--tissue", "qlv", "--tau-scale", "0:10:3"],
+    ["--tissue", "qlv", "--tau-scale", "-1"],
+    ["--tissue", "qlv", "--alpha-scale", "0.5:2:3"],
+    ["--tissue", "qlv", "--tissue-param", "g=0,0"],
+    ["--tau-scale", "0.1:10:3"],
+    ["--relaxation", "0.5"],
+    ["--tissue", "kelvin-voigt"],
+])
+def test_qlv_mismatch_bad_axes_exit_2_writing_nothing(tmp_path, capsys, argv):
+    from graspsim.cli import main
+
+    out = tmp_path / "m"
+    assert main(["mismatch", "--out", str(out), "--no-progress", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("graspsim: error:")
+    assert not out.exists()
+
+
+def test_tiny_qlv_mismatch_map(tmp_path, capsys):
+    """2 x 2 cells (tau scale, relaxation) x 2 seeds of PID and FLDB at 1 ms: outputs, axes, per-cell
+    truth; the R = 0 cells reproduce the exponential plant's J, and a row is its cell's run redone."""
+    import csv
+
+    from graspsim.cli import main
+    from graspsim.runner import run
+
+    out = tmp_path / "mq"
+    argv = ["mismatch", "--tissue", "qlv", "--tau-scale", "0.5,2", "--relaxation", "0,0.6", "--seeds", "2",
+            "--controllers", "pid,fldb", "--sample-period", "1e-3", "--workers", "1", "--no-progress",
+            "--out", str(out)]
+    assert main(argv) == 0
+    for f in ("results.csv", "results.json", "mismatch_map_measured.png", "mismatch_map_true.png"):
+        assert (out / f).is_file(), f
+    res = json.loads((out / "results.json").read_text())
+    assert res["form"] == "qlv" and res["scales"] == {"tau_scale": [0.5, 2.0], "relaxation": [0.0, 0.6]}
+    cells = res["cells_measured"]
+    assert [(c["tau_scale"], c["relaxation"]) for c in cells] == [(0.5, 0.0), (0.5, 0.6), (2.0, 0.0), (2.0, 0.6)]
+    assert res["robustness_measured"]["known_model_cell"] == [0.5, 0.0]
+    pt = res["config"]["cells"][3]["scenario"]["plant_tissue"]
+    assert pt["model"] == "qlv" and pt["tau"] == [1.0, 10.0] and sum(pt["g"]) == pytest.approx(0.6)
+    assert res["config"]["cells"][3]["scenario"]["model"]["alpha"] == 25.0
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 16 and {"tau_scale", "relaxation"} <= set(rows[0])
+    by = {(r["tau_scale"], r["relaxation"], r["controller"], r["seed"]): float(r["J_measured"]) for r in rows}
+    for c, s in (("pid", "0"), ("fldb", "1")):  # no relaxation: tau does not matter, and it is the exponential
+        assert by[("0.5", "0.0", c, s)] == by[("2.0", "0.0", c, s)]
+        e = Scenario(conventions=Conventions(sample_period=1e-3)).with_noise(5.0, 5.0, int(s))
+        assert by[("0.5", "0.0", c, s)] == pytest.approx(run(make(c), e).costs["measured"].total, rel=1e-12)
+    q = mismatch.qlv_cell_scenario(_qlv_scenario(), 2.0, 0.6).with_noise(5.0, 5.0, 1)
+    assert by[("2.0", "0.6", "fldb", "1")] == run(make("fldb"), q).costs["measured"].total
+    assert main(argv) == 0  # resumes
+    assert json.loads((out / "results.json").read_text())["sweep"]["resumed_from"] == 16

@@ -1,8 +1,10 @@
 """``graspsim mismatch``: the best controller over the error of the controllers' tissue model.
 
 The axes are the true alpha and beta over the model's (log-spaced); the model is the
-``--model-*`` tissue (default: the plant's, the paper's liver). Per cell: mean J, win
-probabilities and the paired test, as ``graspsim map`` (:mod:`graspsim.experiments.mismatch`).
+``--model-*`` tissue (default: the plant's, the paper's liver). With ``--tissue qlv`` the
+plant relaxes and the axes are the relaxation time scale and fraction (``--tau-scale``,
+``--relaxation``) under the exponential model of its elastic response. Per cell: mean J,
+win probabilities and the paired test, as ``graspsim map`` (:mod:`graspsim.experiments.mismatch`).
 """
 
 from __future__ import annotations
@@ -15,10 +17,16 @@ from graspsim.commands.map import add_sweep_options, check_backend, controllers_
 
 def add_parser(sub):
     p = sub.add_parser("mismatch", help="best controller over the model error of alpha and beta (robustness map)")
-    p.add_argument("--alpha-scale", default="0.33:3:9",
+    p.add_argument("--alpha-scale",
                    help="true alpha over the model's: LO:HI:N log-spaced, a,b,c or one number (default 0.33:3:9)")
-    p.add_argument("--beta-scale", default="0.33:3:9",
+    p.add_argument("--beta-scale",
                    help="true beta over the model's: LO:HI:N log-spaced, a,b,c or one number (default 0.33:3:9)")
+    p.add_argument("--tau-scale",
+                   help="with --tissue qlv: every relaxation time tau_i over the plant record's, LO:HI:N "
+                        "log-spaced, a,b,c or one number (default 0.1:10:7)")
+    p.add_argument("--relaxation",
+                   help="with --tissue qlv: the relaxation fraction sum g_i in [0, 1) (the terms keep their "
+                        "proportions; 0 is the exponential law), LO:HI:N linear, a,b,c or one number (default 0:0.8:7)")
     p.add_argument("--input-noise", dest="noise_in", type=percent, default=5.0,
                    help="input noise std in %% of the peak force (default 5)")
     p.add_argument("--output-noise", dest="noise_out", type=percent, default=5.0,
@@ -34,28 +42,28 @@ def main(args) -> int:
     from graspsim.experiments.outputs import versions
     from graspsim.experiments.store import CSV_FIELDS, write_csv
 
-    a_scales = mismatch.parse_scales(args.alpha_scale, "--alpha-scale")
-    b_scales = mismatch.parse_scales(args.beta_scale, "--beta-scale")
     scenario = scenario_from_args(args)
+    form, a_scales, b_scales = map_axes(args, scenario)
+    axes = mismatch.FORMS[form]
     specs = controllers_from_args(args, scenario=scenario)
     noise = (args.noise_in, args.noise_out)
     cell_plans = mismatch.plans(specs, scenario, a_scales, b_scales, noise, range(args.seeds),
-                                backend=check_backend(args.backend), seeds_per_task=args.seeds_per_task)
-    config = mismatch_config(scenario, cell_plans, a_scales, b_scales, noise)
+                                backend=check_backend(args.backend), seeds_per_task=args.seeds_per_task, form=form)
+    config = mismatch_config(scenario, cell_plans, a_scales, b_scales, noise, form=form)
     report, tables = run_sweep(args, [p for _, p in cell_plans], config, "mismatch")
-    rows = [r for (cell, _), t in zip(cell_plans, tables) for r in mismatch.tag_rows(cell, t)]
+    rows = [r for (cell, _), t in zip(cell_plans, tables) for r in mismatch.tag_rows(cell, t, axes)]
     names = [s.label for s in specs]
     cells = mismatch.cells_of(a_scales, b_scales)
-    result = {"scales": {"alpha_scale": list(a_scales), "beta_scale": list(b_scales)},
+    result = {"form": form, "scales": {axes[0]: list(a_scales), axes[1]: list(b_scales)},
               "noise": {"input_noise": noise[0], "output_noise": noise[1]}}
     for conv in ("measured", "true"):
-        summ = mismatch.summarize(rows, names, cells, convention=conv)
+        summ = mismatch.summarize(rows, names, cells, convention=conv, axes=axes)
         result[f"cells_{conv}"] = summ
-        result[f"robustness_{conv}"] = mismatch.robustness(summ, names)
-    result["not_ok"] = [{k: r[k] for k in ("controller", "alpha_scale", "beta_scale", "seed", "status", "message")}
+        result[f"robustness_{conv}"] = mismatch.robustness(summ, names, axes)
+    result["not_ok"] = [{k: r[k] for k in ("controller", *axes, "seed", "status", "message")}
                         for r in rows if r["status"] != "ok"]
     with atomic_dir(args.out) as tmp:
-        write_csv(tmp / "results.csv", rows, fields=mismatch.AXES + CSV_FIELDS)
+        write_csv(tmp / "results.csv", rows, fields=axes + CSV_FIELDS)
         write_json(tmp / "results.json", {
             "command": "mismatch",
             "config": config,
@@ -73,45 +81,101 @@ def main(args) -> int:
     return 0
 
 
-def mismatch_config(scenario, cell_plans, a_scales, b_scales, noise) -> dict:
+def map_axes(args, scenario):
+    """(form, x values, y values) of the map, checked before any work.
+
+    The plant's tissue chooses the form: the exponential (default) takes --alpha-scale and
+    --beta-scale, ``qlv`` takes --tau-scale and --relaxation; the other form's axes, or another
+    plant tissue, exit 2.
+    """
+    from graspsim.errors import ConfigError
+    from graspsim.experiments import mismatch
+
+    plant = scenario.plant_tissue
+    ab = {"--alpha-scale": args.alpha_scale, "--beta-scale": args.beta_scale}
+    qv = {"--tau-scale": args.tau_scale, "--relaxation": args.relaxation}
+    if plant is None:
+        for flag, value in qv.items():
+            if value is not None:
+                raise ConfigError(flag, value, "allowed: with --tissue qlv only (the exponential plant's map "
+                                               "takes --alpha-scale and --beta-scale)")
+        return ("alpha_beta",
+                mismatch.parse_scales(args.alpha_scale or "0.33:3:9", "--alpha-scale"),
+                mismatch.parse_scales(args.beta_scale or "0.33:3:9", "--beta-scale"))
+    if plant.model != "qlv":
+        raise ConfigError("--tissue", plant.model, "allowed: exponential (the --alpha-scale/--beta-scale map) "
+                                                   "or qlv (the --tau-scale/--relaxation map)")
+    for flag, value in ab.items():
+        if value is not None:
+            raise ConfigError(flag, value, "allowed: with the exponential plant only (--tissue qlv maps "
+                                           "--tau-scale and --relaxation)")
+    mismatch.qlv_base(scenario)  # fractions with a positive sum, before any work
+    return ("qlv",
+            mismatch.parse_scales(args.tau_scale or "0.1:10:7", "--tau-scale"),
+            mismatch.parse_fractions(args.relaxation or "0:0.8:7", "--relaxation"))
+
+
+def mismatch_config(scenario, cell_plans, a_scales, b_scales, noise, form: str = "alpha_beta") -> dict:
     """What defines the map (its store refuses another): the model, the scales, and every cell's plan."""
+    from graspsim.experiments import mismatch
+
+    ax, ay = mismatch.FORMS[form]
     first = cell_plans[0][1].config()
-    return {
+    out = {
         "command": "mismatch",
         "model": scenario.as_dict()["model"],
-        "alpha_scale": list(a_scales),
-        "beta_scale": list(b_scales),
+        ax: list(a_scales),
+        ay: list(b_scales),
         "noise": list(noise),
         "controllers": first["controllers"],
         "seeds": first["seeds"],
         "backend": first["backend"],
         "version": first["version"],
-        "cells": [{"alpha_scale": c[0], "beta_scale": c[1], "scenario": p.config()["scenario"]} for c, p in cell_plans],
+        "cells": [{ax: c[0], ay: c[1], "scenario": p.config()["scenario"]} for c, p in cell_plans],
     }
+    if form != "alpha_beta":  # the alpha/beta form's config (and so its store) is as before
+        out["form"] = form
+        out["plant_tissue"] = scenario.plant_tissue.to_dict()
+    return out
+
+
+LABELS = {
+    "alpha_scale": "alpha_true / alpha_model",
+    "beta_scale": "beta_true / beta_model",
+    "tau_scale": "tau_i / tau_i default (every term)",
+    "relaxation": "relaxation fraction sum g_i",
+}
 
 
 def write_figures(folder, result, names, a_scales, b_scales) -> None:
     from graspsim.experiments import mismatch, noisemap
     from graspsim.viz import figures
 
+    axes = mismatch.FORMS[result["form"]]
     n_in, n_out = result["noise"]["input_noise"], result["noise"]["output_noise"]
+    what = "model error" if result["form"] == "alpha_beta" else "relaxation under an exponential model"
     for conv in ("measured", "true"):
-        win, sig, logj = noisemap.winner_grid(result[f"cells_{conv}"], a_scales, b_scales, names, axes=mismatch.AXES)
+        win, sig, logj = noisemap.winner_grid(result[f"cells_{conv}"], a_scales, b_scales, names, axes=axes)
         figures.figure_map(
             win, sig, logj, a_scales, b_scales, names, folder / f"mismatch_map_{conv}.png",
-            title=f"best controller over model error, {n_in:g} % input / {n_out:g} % output noise "
+            title=f"best controller over {what}, {n_in:g} % input / {n_out:g} % output noise "
                   f"(J on the {conv} {'output' if conv == 'measured' else 'state'})",
-            xlabel="alpha_true / alpha_model", ylabel="beta_true / beta_model", log_axes=True,
+            xlabel=LABELS[axes[0]], ylabel=LABELS[axes[1]],
+            log_axes=True if result["form"] == "alpha_beta" else (True, False),
         )
 
 
 def print_mismatch(result, names, a_scales, b_scales, out) -> None:
-    cells = {(c["alpha_scale"], c["beta_scale"]): c for c in result["cells_measured"]}
+    from graspsim.experiments import mismatch
+
+    ax, ay = mismatch.FORMS[result["form"]]
+    cells = {(c[ax], c[ay]): c for c in result["cells_measured"]}
     short = short_names(names)
     if any(short[n] != n for n in names):
         print("controllers: " + ", ".join(f"{short[n]}: {n}" for n in names))
     print("winner by mean J (state term on the measured output); '*' = significant (paired test, alpha 0.05)")
-    print("b\\a    " + " ".join(f"{x:>7.3g}" for x in a_scales))
+    corner = "b\\a   " if result["form"] == "alpha_beta" else "R\\tau "
+    print(corner + " " + " ".join(f"{x:>7.3g}" for x in a_scales))
     for b in reversed(b_scales):
         row = [f"{short[cells[(a, b)]['winner']] + ('*' if cells[(a, b)]['significant'] else ' '):>7}" for a in a_scales]
         print(f"{b:>6.3g} " + " ".join(row))

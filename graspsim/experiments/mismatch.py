@@ -19,6 +19,28 @@ belief. Per cell the statistics are those of ``graspsim map``
 (:func:`graspsim.experiments.noisemap.cell_statistics`): mean J with a 95 %
 t-interval, win probabilities over the common seeds, and the Wilcoxon signed-rank
 test of the winner against the runner-up.
+
+The second form (``graspsim mismatch --tissue qlv``) puts viscoelastic truth under the
+exponential model: the plant is Fung's QLV (:mod:`graspsim.tissues.qlv`) with the
+elastic response of the plant's alpha, beta, and the controllers model exactly that
+elastic response (the belief, by default the plant's alpha and beta: the exponential
+law is right at t = 0+ and wrong by the relaxation after). The axes are
+
+    tau_i = s_tau * tau_i(plant),     sum_i g_i = R,   g_i = R g_i(plant) / sum_j g_j(plant),
+
+s_tau log-spaced (``--tau-scale 0.1:10:7``), the relaxation fraction R linear in [0, 1)
+(``--relaxation 0:0.8:7``), the terms keeping the plant record's proportions (the
+defaults 0.3 : 0.2). R = 0 is the exponential law itself (g_inf = 1: the same J as the
+exponential plant, ``tests/test_mismatch.py``).
+
+The hold reference on a relaxing plant: the task belongs to the truth, and the truth's
+reference is the one of its *instantaneous* (elastic) response F_e = alpha (exp(beta p) - 1)
+(:attr:`graspsim.presets.Scenario.reference`): x_r holds where F_e is half the peak force,
+and u_r of the evaluated J is Eq. 5 with F_e. So every cell of a row has the same x_r and
+u_r as the exponential plant: what changes from cell to cell is only the plant. On the
+relaxed tissue a jaw held at x_r pushes less than u_r (g_inf F_e(x_r) after all terms
+relax), so even an exact tracker pays a control term; that floor is the same for every
+controller of a cell.
 """
 
 from __future__ import annotations
@@ -37,6 +59,12 @@ from graspsim.presets import Scenario
 
 AXES = ("alpha_scale", "beta_scale")
 """The keys of a cell along x and y."""
+
+QLV_AXES = ("tau_scale", "relaxation")
+"""The keys of a cell along x and y in the viscoelastic form (``--tissue qlv``)."""
+
+FORMS = {"alpha_beta": AXES, "qlv": QLV_AXES}
+"""The two forms of the map and their axes."""
 
 
 def parse_scales(text: str, field: str) -> tuple[float, ...]:
@@ -64,6 +92,31 @@ def parse_scales(text: str, field: str) -> tuple[float, ...]:
     return out
 
 
+def parse_fractions(text: str, field: str) -> tuple[float, ...]:
+    """Relaxation fractions R in [0, 1): ``LO:HI:N`` linearly spaced inclusive (0:0.8:7), ``a,b,c`` or one number."""
+    text = str(text).strip()
+    allowed = "allowed: LO:HI:N with 0 <= LO <= HI < 1 and N >= 1 (linear, e.g. 0:0.8:7), a comma list, or one number in [0, 1)"
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) != 3:
+                raise ValueError
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo or n < 1 or (n == 1 and lo != hi):
+                raise ValueError
+            values = np.linspace(lo, hi, n)
+        else:
+            values = np.array([float(p) for p in text.split(",") if p.strip()])
+    except ValueError:
+        raise ConfigError(field, text, allowed) from None
+    if values.size == 0 or not np.all(np.isfinite(values)) or np.any(values < 0) or np.any(values >= 1):
+        raise ConfigError(field, text, allowed)
+    out = tuple(dict.fromkeys(float(f"{v:.9g}") for v in values))
+    if len(out) != values.size:
+        raise ConfigError(field, text, "allowed: distinct fractions")
+    return out
+
+
 def cells_of(alpha_scales: Sequence[float], beta_scales: Sequence[float]) -> tuple[tuple[float, float], ...]:
     """Every (alpha scale, beta scale) pair, alpha-major."""
     return tuple((float(a), float(b)) for a in alpha_scales for b in beta_scales)
@@ -80,16 +133,53 @@ def cell_scenario(scenario: Scenario, alpha_scale: float, beta_scale: float) -> 
     return replace(scenario, tissue=truth_of(scenario, alpha_scale, beta_scale), model=scenario.belief)
 
 
+def qlv_base(scenario: Scenario):
+    """The plant's QLV record that the viscoelastic form scales; ConfigError if the plant is not QLV."""
+    from graspsim.tissues.qlv import NAME, QLVParams
+
+    rec = scenario.plant_tissue
+    if not isinstance(rec, QLVParams):
+        raise ConfigError("--tissue", getattr(rec, "model", "exponential"),
+                          f"allowed: {NAME} for the --tau-scale/--relaxation map (exponential: --alpha-scale/--beta-scale)")
+    if math.fsum(rec.g) <= 0.0:
+        raise ConfigError(f"tissue.{NAME}.g", list(rec.g),
+                          "allowed: fractions with a positive sum (their proportions set the map's terms)")
+    return rec
+
+
+def qlv_truth_of(scenario: Scenario, tau_scale: float, relaxation: float):
+    """The plant's QLV record of a cell: every tau_i times ``tau_scale``, the g_i rescaled to sum ``relaxation``."""
+    base = qlv_base(scenario)
+    total = math.fsum(base.g)
+    return replace(base, g=tuple(relaxation * g / total for g in base.g),
+                   tau=tuple(tau_scale * t for t in base.tau))
+
+
+def qlv_cell_scenario(scenario: Scenario, tau_scale: float, relaxation: float) -> Scenario:
+    """``scenario`` with the QLV plant of the cell; the jaw, alpha, beta, the task and the belief kept."""
+    return replace(scenario, plant_tissue=qlv_truth_of(scenario, tau_scale, relaxation), model=scenario.belief)
+
+
+CELL_SCENARIO = {"alpha_beta": cell_scenario, "qlv": qlv_cell_scenario}
+"""Each form's scenario of a cell (x value, y value)."""
+
+
 def plans(controllers, scenario: Scenario, alpha_scales, beta_scales, noise: tuple[float, float], seeds,
-          *, backend: str = "ode", seeds_per_task: int | None = None) -> list[tuple[tuple[float, float], Any]]:
-    """One :class:`SweepPlan` per cell: [((alpha scale, beta scale), plan)], alpha-major."""
+          *, backend: str = "ode", seeds_per_task: int | None = None,
+          form: str = "alpha_beta") -> list[tuple[tuple[float, float], Any]]:
+    """One :class:`SweepPlan` per cell: [((x, y), plan)], x-major.
+
+    ``form="alpha_beta"``: x, y are the alpha and beta scales; ``form="qlv"``: the tau scale
+    and the relaxation fraction (``alpha_scales`` and ``beta_scales`` hold those values).
+    """
     from graspsim.experiments.sweep import SweepPlan
 
+    make_cell = CELL_SCENARIO[form]
     out = []
     for cell in cells_of(alpha_scales, beta_scales):
         out.append((cell, SweepPlan(
             controllers=tuple(controllers),
-            scenario=cell_scenario(scenario, *cell),
+            scenario=make_cell(scenario, *cell),
             cells=(tuple(noise),),
             seeds=tuple(seeds),
             backend=backend,
@@ -98,35 +188,40 @@ def plans(controllers, scenario: Scenario, alpha_scales, beta_scales, noise: tup
     return out
 
 
-def tag_rows(cell: tuple[float, float], rows: Sequence[dict]) -> list[dict]:
-    """The rows of a cell's plan with the cell's scales."""
-    return [dict(r, alpha_scale=cell[0], beta_scale=cell[1]) for r in rows]
+def tag_rows(cell: tuple[float, float], rows: Sequence[dict], axes: tuple[str, str] = AXES) -> list[dict]:
+    """The rows of a cell's plan with the cell's axis values."""
+    return [dict(r, **{axes[0]: cell[0], axes[1]: cell[1]}) for r in rows]
 
 
 def summarize(rows: Sequence[dict], controllers: Sequence[str], cells: Sequence[tuple[float, float]],
-              *, convention: str = "measured") -> list[dict[str, Any]]:
-    """Per cell: the statistics of ``graspsim map`` (:func:`noisemap.cell_statistics`) and its scales."""
+              *, convention: str = "measured", axes: tuple[str, str] = AXES) -> list[dict[str, Any]]:
+    """Per cell: the statistics of ``graspsim map`` (:func:`noisemap.cell_statistics`) and its axis values."""
     col = cost_field(convention)
+    ax, ay = axes
     by: dict[tuple, dict[int, float]] = {}
     for r in rows:
-        by.setdefault((r["controller"], float(r["alpha_scale"]), float(r["beta_scale"])), {})[int(r["seed"])] = r[col]
+        by.setdefault((r["controller"], float(r[ax]), float(r[ay])), {})[int(r["seed"])] = r[col]
     out = []
     for cell in cells:
         per = {c: by.get((c, cell[0], cell[1]), {}) for c in controllers}
-        out.append({"alpha_scale": cell[0], "beta_scale": cell[1], **noisemap.cell_statistics(per, controllers)})
+        out.append({ax: cell[0], ay: cell[1], **noisemap.cell_statistics(per, controllers)})
     return out
 
 
-def nearest_known(cells: Sequence[dict]) -> dict:
-    """The cell nearest to no model error (both scales 1, in log distance)."""
-    return min(cells, key=lambda c: math.log(c["alpha_scale"]) ** 2 + math.log(c["beta_scale"]) ** 2)
+def nearest_known(cells: Sequence[dict], axes: tuple[str, str] = AXES) -> dict:
+    """The cell nearest to no model error: both scales 1 in log distance; in the QLV form the
+    smallest relaxation (0: the exponential law, whatever tau), tau scale nearest 1."""
+    if tuple(axes) == QLV_AXES:
+        return min(cells, key=lambda c: (c["relaxation"], abs(math.log(c["tau_scale"]))))
+    return min(cells, key=lambda c: math.log(c[axes[0]]) ** 2 + math.log(c[axes[1]]) ** 2)
 
 
-def robustness(cells: Sequence[dict], controllers: Sequence[str]) -> dict[str, Any]:
+def robustness(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES) -> dict[str, Any]:
     """Numbers for the closing note: cells won, and each controller's mean J against its own
-    at the known-model cell (scales 1, 1, or the nearest): median and worst ratio, the worst cell,
+    at the known-model cell (:func:`nearest_known`): median and worst ratio, the worst cell,
     and the cells where it diverged on some seed."""
-    known = nearest_known(cells)
+    ax, ay = axes
+    known = nearest_known(cells, axes)
     wins = {n: sum(c["winner"] == n for c in cells) for n in controllers}
     sig = {n: sum(c["winner"] == n and c["significant"] for c in cells) for n in controllers}
     per: dict[str, Any] = {}
@@ -134,14 +229,14 @@ def robustness(cells: Sequence[dict], controllers: Sequence[str]) -> dict[str, A
         j0 = known["mean"][n]
         ratios = [(c["mean"][n] / j0 if j0 > 0 else math.nan, c) for c in cells]
         finite = [r for r, _ in ratios if math.isfinite(r)]
-        diverged = [[c["alpha_scale"], c["beta_scale"]] for c in cells if c["interval"][n]["n_diverged"]]
+        diverged = [[c[ax], c[ay]] for c in cells if c["interval"][n]["n_diverged"]]
         worst_r, worst_c = max(ratios, key=lambda rc: rc[0] if not math.isnan(rc[0]) else -1.0)
         per[n] = {
             "known_model_J": j0,
             "median_ratio": float(np.median(finite)) if finite else math.nan,
             "max_ratio": worst_r,
-            "worst_cell": [worst_c["alpha_scale"], worst_c["beta_scale"]],
+            "worst_cell": [worst_c[ax], worst_c[ay]],
             "cells_diverged": diverged,
         }
-    return {"known_model_cell": [known["alpha_scale"], known["beta_scale"]], "cells_won": wins,
+    return {"axes": list(axes), "known_model_cell": [known[ax], known[ay]], "cells_won": wins,
             "significant_cells_won": sig, "cells": len(cells), "per_controller": per}

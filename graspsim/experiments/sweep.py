@@ -217,6 +217,7 @@ class SweepPlan:
             weights=self.scenario.weights,
             reference_spec=self.scenario.reference_spec,
             conventions=self.scenario.conventions,
+            plant_tissue=self.scenario.plant_tissue,  # the plant's law (None: the exponential, as before)
         )
         return {
             "scenario": base.as_dict(),

@@ -93,7 +93,7 @@ def figure_map(win: np.ndarray, significant: np.ndarray, logj: Mapping[str, np.n
                inputs: Sequence[float], outputs: Sequence[float], controllers: Sequence[str],
                path: str | Path, *, title: str = "Fig. 6: best controller over the noise plane",
                xlabel: str = "input noise [% of peak force]", ylabel: str = "output noise [% of max position]",
-               log_axes: bool = False) -> None:
+               log_axes: bool | tuple[bool, bool] = False) -> None:
     """Winner per cell (hatched: not significant) and heat maps of log10 mean J per controller.
 
     Args:
@@ -101,14 +101,19 @@ def figure_map(win: np.ndarray, significant: np.ndarray, logj: Mapping[str, np.n
         significant: (n_output, n_input) bool.
         logj: controller -> (n_output, n_input) log10 mean J (NaN where a run diverged).
         log_axes: the cells are log-spaced (``graspsim mismatch``'s scales): drawn evenly in log10,
-            ticks labelled with the values.
+            ticks labelled with the values; a pair (x, y) for one log axis (the QLV form's tau scale)
+            beside a linear one, ticks at the cells.
     """
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
     labels_x, labels_y = list(inputs), list(outputs)
-    if log_axes:
-        inputs, outputs = [math.log10(v) for v in inputs], [math.log10(v) for v in outputs]
+    log_x, log_y = (log_axes, log_axes) if isinstance(log_axes, bool) else tuple(log_axes)
+    if log_x:
+        inputs = [math.log10(v) for v in inputs]
+    if log_y:
+        outputs = [math.log10(v) for v in outputs]
+    log_axes = log_x or log_y
     n = len(controllers)
     fig, axes = plt.subplots(1, 1 + n, figsize=(4.2 * (1 + n), 4), constrained_layout=True)
     ext = _extent(inputs, outputs)
