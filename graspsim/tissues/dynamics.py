@@ -127,8 +127,9 @@ class Kernels(NamedTuple):
     rates: Callable
     """``rates(x, u, mass, damping, prm, out)``: writes x' into ``out`` (nx,)."""
     rk4_step: Callable
-    """``rk4_step(x, u, h, mass, damping, prm, work)``: one RK4 step of length h [s] in place;
-    ``work`` is (5, nx) scratch. The force ``u`` [N] is held over the step."""
+    """``rk4_step(x, u, h, mass, damping, prm, work)``: one RK4 step of length h [s] in place.
+    The force ``u`` [N] is held over the step. The stages are scalars (``work``, (5, nx), is
+    accepted and not used: see :func:`_scalar_rk4`)."""
     rates_njit: Callable
     """``rates_njit(x, u, mass, damping, prm) -> x'`` (allocates its result)."""
     simulate_njit: Callable
@@ -151,22 +152,7 @@ def _make_kernels(force_fn, rate_fn, n_internal: int) -> Kernels:
         for i in range(n_internal):
             out[2 + i] = rate_fn(i, p, v, z, prm)
 
-    @register_jitable(inline="always")
-    def rk4_step(x, u, h, mass, damping, prm, work):
-        k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-        # the stages in the order and the arithmetic of graspsim.integrator.rk4_step
-        rates(x, u, mass, damping, prm, k1)
-        for j in range(nx):
-            xs[j] = x[j] + 0.5 * h * k1[j]
-        rates(xs, u, mass, damping, prm, k2)
-        for j in range(nx):
-            xs[j] = x[j] + 0.5 * h * k2[j]
-        rates(xs, u, mass, damping, prm, k3)
-        for j in range(nx):
-            xs[j] = x[j] + h * k3[j]
-        rates(xs, u, mass, damping, prm, k4)
-        for j in range(nx):
-            x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    rk4_step = _scalar_rk4(force_fn, rate_fn, n_internal)
 
     @njit
     def rates_njit(x, u, mass, damping, prm):
@@ -187,6 +173,50 @@ def _make_kernels(force_fn, rate_fn, n_internal: int) -> Kernels:
         return xs
 
     return Kernels(rates, rk4_step, rates_njit, simulate_njit)
+
+
+def _scalar_rk4(force_fn, rate_fn, n_internal: int) -> Callable:
+    """The classical RK4 step of the n-state plant with every stage held in scalars.
+
+    The source is written out for this state size (x0..x{nx-1}, one line a state and a
+    stage), so the stages never touch memory: with the stages in rows of a scratch array,
+    each stage's stores could alias ``prm`` and the state, so LLVM reloaded beta and p and
+    evaluated the same exp(beta p) once per use (three a stage on ``qlv``, not one), and
+    every row view of the scratch took an atomic reference count (16 a step): the 4-state
+    closed loop took 2.0-2.8x the 2-state one (issue 9 Sec. 7). The arithmetic is the
+    array version's, term for term (``x + 0.5 h k``, then ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``),
+    so the states are the same to the bit (``tests/test_tissues.py``).
+    """
+    nx = 2 + n_internal
+
+    # x' at one stage as a tuple (the model's functions inlined once here, as in ``rates``)
+    zs = "".join(f"z{i}, " for i in range(n_internal))
+    src = [f"def stage_rates(p, v, {zs}u, mass, damping, prm):",
+           f"    z = ({zs})",
+           "    return (v, jaw_acceleration(v, u, force_fn(p, v, z, prm), mass, damping), "
+           + "".join(f"rate_fn({i}, p, v, z, prm), " for i in range(n_internal)) + ")",
+           ""]
+
+    def stage(tag: str, state: list[str]) -> list[str]:
+        return ["    " + "".join(f"{tag}_{j}, " for j in range(nx))
+                + f"= stage_rates({', '.join(state)}, u, mass, damping, prm)"]
+
+    x = [f"x{j}" for j in range(nx)]
+    src += ["def rk4_step(x, u, h, mass, damping, prm, work):"]
+    src += [f"    x{j} = x[{j}]" for j in range(nx)]
+    src += stage("k1", x)
+    src += [f"    s{j} = x{j} + 0.5 * h * k1_{j}" for j in range(nx)]
+    src += stage("k2", [f"s{j}" for j in range(nx)])
+    src += [f"    t{j} = x{j} + 0.5 * h * k2_{j}" for j in range(nx)]
+    src += stage("k3", [f"t{j}" for j in range(nx)])
+    src += [f"    w{j} = x{j} + h * k3_{j}" for j in range(nx)]
+    src += stage("k4", [f"w{j}" for j in range(nx)])
+    src += [f"    x[{j}] = x{j} + h / 6.0 * (k1_{j} + 2.0 * k2_{j} + 2.0 * k3_{j} + k4_{j})" for j in range(nx)]
+    namespace = {"force_fn": force_fn, "rate_fn": rate_fn, "jaw_acceleration": jaw_acceleration}
+    code = compile("\n".join(src) + "\n", f"<graspsim.tissues.dynamics rk4_step nx={nx}>", "exec")
+    exec(code, namespace)  # noqa: S102 -- our own generated source, no input from outside
+    namespace["stage_rates"] = register_jitable(inline="always")(namespace["stage_rates"])
+    return register_jitable(inline="always")(namespace["rk4_step"])
 
 
 _KERNELS: dict[tuple, Kernels] = {}
