@@ -1,6 +1,7 @@
 """The closed loop compiled: measurement, law, actuator and plant at every sample without Python.
 
-One loop body (:func:`_make_segment`) is compiled once per plant: for the ODE
+One loop body (:func:`_make_segment`, with the measurement and the divergence checks of
+:mod:`graspsim.loopbody`, shared with the plain loop and the dm_control task) is compiled once per plant: for the ODE
 with :func:`graspsim.plants.ode.ode_sample_step` (the paper's 2-state plant) or the
 n-state step of a tissue model (:func:`graspsim.plants.ode.tissue_sample_step`), for
 MuJoCo with :func:`graspsim.plants.native.mujoco_sample_step` (any tissue: its
@@ -12,15 +13,14 @@ The loops release the GIL (``nogil``), so runs in threads run in parallel.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from graspsim import jitcache
 from graspsim.controllers.laws import evaluate
+from graspsim.loopbody import OK, command_diverged, measure, state_diverged
 from graspsim.plants.ode import ode_sample_step
 
-OK = -1
-"""Status of a segment that ran to its end."""
+__all__ = ["OK", "ode_segment", "mujoco_segment", "tissue_segment", "segment_for"]
 
 
 jitcache.install()  # compiled loops cached in the user cache directory, keyed by their sources
@@ -35,20 +35,17 @@ def _make_segment(sample_step):
         finite range (|x1| > runaway, NaN, inf).
         """
         for k in range(k0, k1):
-            y1 = x[0] + vp[k]
-            y2 = x[1] + vv[k] if measure_velocity else np.nan
+            y1, y2 = measure(x[0], x[1], vp[k], vv[k], measure_velocity)
             u = evaluate(kind, lp, ls, table[k], y1, y2)
             ys[k, 0] = y1
             ys[k, 1] = y2
             us[k] = u
-            if not np.isfinite(u):
+            if command_diverged(u):
                 return k
             uas[k] = sample_step(plant, u + w[k], x)
-            finite = True
             for j in range(x.shape[0]):  # (x1, x2, the tissue's internal states)
                 xs[k + 1, j] = x[j]
-                finite = finite and np.isfinite(x[j])
-            if not finite or abs(x[0]) > runaway:
+            if state_diverged(x, runaway):
                 return k + 1
         return OK
 

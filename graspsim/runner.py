@@ -3,6 +3,8 @@
 At every sample k (period ``sample_period``, time t_k = k dt):
 
 1. measure: y_k = x_k + output noise (the velocity is NaN if only the position is measured);
+   this, and the checks that stop a diverging run, are :mod:`graspsim.loopbody`, one
+   definition for the plain loop here, the compiled one and the dm_control task;
 2. act: u_k = controller(t_k, y_k), the commanded force;
 3. actuate: the plant holds u_k + input noise, limited to +-peak force, for one
    period of ``substeps`` physics steps; that force is the applied one.
@@ -25,8 +27,9 @@ from graspsim.controllers import laws
 from graspsim.controllers.base import Controller
 from graspsim.cost import Cost, quadratic_cost
 from graspsim.errors import ConfigError, SimulationDiverged
-from graspsim.fastloop import OK, segment_for
+from graspsim.fastloop import segment_for
 from graspsim.footprint import check_run_fits
+from graspsim.loopbody import OK, command_diverged, divergence_reason, measure, state_diverged
 from graspsim.noise import NoiseDraw, draw_noise
 from graspsim.plants import PlantBackend, make_plant
 from graspsim.presets import Scenario
@@ -125,11 +128,7 @@ def run(
         if status != OK:
             k = status
             state = tuple(float(v) for v in xs[min(k, n)])
-            if not np.isfinite(us[min(k, n - 1)]):
-                reason = f"the controller commanded a non-finite force ({us[min(k, n - 1)]})"
-            else:
-                reason = f"the state left the finite range |x1| <= {runaway:g} m"
-            raise SimulationDiverged(float(k * dt), state, reason)
+            raise SimulationDiverged(float(k * dt), state, divergence_reason(us[min(k, n - 1)], runaway))
         info = controller.info()
         trace = controller.trace()
         backend_name = plant.name
@@ -175,26 +174,26 @@ def run(
     )
 
 
-def _measure(x, noise: NoiseDraw, k: int, measure_velocity: bool) -> np.ndarray:
-    return np.array(
-        [x[0] + noise.position[k], x[1] + noise.velocity[k] if measure_velocity else np.nan]
-    )
+def _measure(x, noise: NoiseDraw, vv: np.ndarray, k: int, measure_velocity: bool) -> np.ndarray:
+    """y_k as the array a controller's ``act``/``compiled`` receives (:func:`graspsim.loopbody.measure`)."""
+    return np.array(measure(x[0], x[1], noise.position[k], vv[k], measure_velocity))
 
 
 def _run_plain(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, ys, us, uas):
+    """The loop of :mod:`graspsim.fastloop` in Python, with the same :mod:`graspsim.loopbody` functions."""
     n = us.shape[0]
     x = plant.state
     for k in range(n):
-        y = _measure(x, noise, k, measure_velocity)
+        y = _measure(x, noise, vv, k, measure_velocity)
         ys[k] = y
         u = float(controller.act(k, k * dt, y))
         us[k] = u
-        if not np.isfinite(u):
+        if command_diverged(u):
             return k
         uas[k] = plant.step(u + noise.input[k])
         x = plant.state
         xs[k + 1] = x
-        if not np.all(np.isfinite(x)) or abs(x[0]) > runaway:
+        if state_diverged(x, runaway):
             return k + 1
     return OK
 
@@ -205,7 +204,7 @@ def _run_fast(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, y
     segment = segment_for(kind, plant)
     k = 0
     while k < n:
-        y = _measure(x, noise, k, measure_velocity)
+        y = _measure(x, noise, vv, k, measure_velocity)
         law = controller.compiled(k, k * dt, y)
         if law is None or law.kind not in laws.KINDS:
             # the compiled dispatch raises too; here the error also names the controller

@@ -168,3 +168,27 @@ def test_unknown_law_kind_raises_on_both_paths(short):
     # the runner refuses it before the loop starts, naming the controller and the kind
     with pytest.raises(ValueError, match=r"controller 'unknown-law' .*law kind 99 at sample 0"):
         run(_UnknownLaw(), short, fast=True)
+
+
+def test_one_loop_body_plain_and_compiled():
+    """graspsim.loopbody is the measurement and the checks of both loops: the same values called
+    from Python and compiled (exact: one addition each), and NaN velocity without velocity sensing."""
+    from numba import njit
+
+    from graspsim.loopbody import command_diverged, measure, state_diverged
+
+    @njit
+    def compiled(x, pn, vn, mv, u, runaway):
+        y1, y2 = measure(x[0], x[1], pn, vn, mv)
+        return y1, y2, command_diverged(u), state_diverged(x, runaway)
+
+    x = np.array([0.01, -0.2, 3.0, 4.0])
+    for mv in (True, False):
+        plain = (*measure(x[0], x[1], 1e-3, 2e-3, mv), command_diverged(1.0), state_diverged(x, 1.0))
+        comp = compiled(x, 1e-3, 2e-3, mv, 1.0, 1.0)
+        assert plain[0] == comp[0] == 0.01 + 1e-3 and plain[2:] == comp[2:] == (False, False)
+        assert (np.isnan(plain[1]) and np.isnan(comp[1])) if not mv else plain[1] == comp[1] == -0.2 + 2e-3
+    bad = x.copy()
+    bad[3] = np.nan  # an internal tissue state counts too
+    assert state_diverged(bad, 1.0) and compiled(bad, 0.0, 0.0, True, np.inf, 1.0)[2:] == (True, True)
+    assert state_diverged(np.array([1.5, 0.0]), 1.0) and not state_diverged(np.array([0.5, 0.0]), 1.0)

@@ -24,6 +24,7 @@ from dm_env import specs  # noqa: E402
 
 from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError
+from graspsim.loopbody import measure
 from graspsim.noise import draw_noise
 from graspsim.plants import callbacks
 from graspsim.plants.mujoco import default_mjcf, grasper_xml
@@ -69,11 +70,11 @@ class GraspTask(control.Task):
         self._k += 1
 
     def get_observation(self, physics):
+        # the runner's measurement (graspsim.loopbody), position and velocity both observed
         k = min(self._k, self._noise.position.shape[0] - 1)
-        return collections.OrderedDict(
-            position=np.array([physics.data.qpos[0] + self._noise.position[k]]),
-            velocity=np.array([physics.data.qvel[0] + self._noise.velocity[k]]),
-        )
+        y1, y2 = measure(physics.data.qpos[0], physics.data.qvel[0], self._noise.position[k],
+                         self._noise.velocity[k], True)
+        return collections.OrderedDict(position=np.array([y1]), velocity=np.array([y2]))
 
     def get_reward(self, physics) -> float:
         return -self._stage
