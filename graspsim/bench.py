@@ -474,11 +474,17 @@ def measure_command(argv: list[str]) -> dict[str, Any]:
 
     The tree is read every :data:`MEMORY_SAMPLE_S`: ``peak_rss_mib`` is the largest sum of RSS,
     ``peak_pss_mib`` the largest sum of PSS (see :func:`tree_memory`), ``at_peak`` the processes
-    at the RSS peak.
+    at the RSS peak. ``cpu_s`` is the CPU time (user + system) of the whole tree (the command and
+    the workers it waited for), ``load_average`` the machine's 1-min load at the start and the end:
+    on a shared machine the wall time is an upper bound and the CPU time the steadier figure.
 
     Raises:
         BenchFailed: the command exited non-zero (its last line of stderr is in the message).
     """
+    import resource
+
+    load0 = os.getloadavg()[0]
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     with tempfile.TemporaryFile(mode="w+") as err:  # a file, not a pipe: a chatty child never blocks
         proc = subprocess.Popen([sys.executable, "-m", "graspsim", *argv], stdout=subprocess.DEVNULL, stderr=err)
@@ -496,8 +502,11 @@ def measure_command(argv: list[str]) -> dict[str, Any]:
             lines = [ln for ln in err.read().splitlines() if ln.strip()]
             raise BenchFailed(f"`graspsim {argv[0]}`",
                               f"exit code {proc.returncode}" + (f": {lines[-1].strip()}" if lines else ""))
-    return {"wall_s": wall, "exit": proc.returncode, "peak_rss_mib": peak["rss_mib"],
-            "peak_pss_mib": peak_pss, "at_peak": peak["processes"]}
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+    return {"wall_s": wall, "cpu_s": cpu, "exit": proc.returncode, "peak_rss_mib": peak["rss_mib"],
+            "peak_pss_mib": peak_pss, "at_peak": peak["processes"],
+            "load_average": [load0, os.getloadavg()[0]]}
 
 
 def command_cost(argv: list[str]) -> tuple[float, float, int]:
@@ -528,33 +537,43 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100, n_variant_steps=20 if quick else 200))
     out.update(do_mpc_comparison(scenario, n_problems=5 if quick else 100))
     if skip_commands:
-        out.update({"reproduce_wall_s": None, "reproduce_peak_mib": None, "reproduce_peak_pss_mib": None,
-                    "map_wall_s": None, "map_peak_mib": None, "map_peak_pss_mib": None})
+        out.update({f"{name}_{what}": None for name in COMMANDS
+                    for what in ("wall_s", "cpu_s", "peak_mib", "peak_pss_mib")})
     else:
         with tempfile.TemporaryDirectory() as tmp:
             if quick:
                 rep = ["reproduce", "--seeds", "1", "--t-final", "12", "--out", str(Path(tmp) / "rep")]
                 mp = ["map", "--input-noise", "0:5:2", "--output-noise", "0:5:2", "--seeds", "2",
                       "--controllers", "feedforward,fldb", "--t-final", "12", "--out", str(Path(tmp) / "map")]
+                mm = ["mismatch", "--alpha-scale", "0.5:2:2", "--beta-scale", "1", "--seeds", "2",
+                      "--controllers", "pid,fldb", "--t-final", "12", "--out", str(Path(tmp) / "mismatch")]
             else:
                 rep = ["reproduce", "--out", str(Path(tmp) / "rep")]
                 mp = ["map", "--input-noise", "0:10:11", "--output-noise", "0:10:11", "--seeds", "10",
                       "--out", str(Path(tmp) / "map")]
-            for name, argv in (("reproduce", rep), ("map", mp)):
+                # issue 9 Sec. 7: 9 x 9 x 4 controllers x 10 seeds, <= 10 min on 2 cores, < 1 GiB
+                mm = ["mismatch", "--alpha-scale", "0.33:3:9", "--beta-scale", "0.33:3:9", "--seeds", "10",
+                      "--controllers", "pid,fldb,olopt,mpc", "--out", str(Path(tmp) / "mismatch")]
+            for name, argv in zip(COMMANDS, (rep, mp, mm)):
                 m = measure_command(argv)
                 # *_peak_mib: the sum of RSS, as always (shared pages once per process: the upper
                 # figure); *_peak_pss_mib: each shared page counted once (see tree_memory)
-                out.update({f"{name}_wall_s": m["wall_s"], f"{name}_peak_mib": m["peak_rss_mib"],
+                out.update({f"{name}_wall_s": m["wall_s"], f"{name}_cpu_s": m["cpu_s"],
+                            f"{name}_peak_mib": m["peak_rss_mib"],
                             f"{name}_peak_pss_mib": m["peak_pss_mib"], f"{name}_exit": m["exit"],
-                            f"{name}_memory_at_peak": m["at_peak"]})
+                            f"{name}_memory_at_peak": m["at_peak"], f"{name}_load_average": m["load_average"]})
     out["machine"] = machine()
     out["versions"] = versions()  # the same record as every sweep's results.json
     return out
 
 
+COMMANDS = ("reproduce", "map", "mismatch")
+"""The commands the benchmark times as subprocesses (``*_wall_s``, ``*_cpu_s``, ``*_peak_mib``...)."""
+
 REQUIRED_KEYS = ("ode_run_s", "python_loop_run_s", "mujoco_run_s", "mujoco_python_callback_run_s",
                  "batch_runs_per_s", "mpc_solve_ms", "mpc_10ms_run_wall_s",
                  "mpc_rti_solve_ms", "mpc_1ms_run_wall_s", "do_mpc", "reproduce_wall_s",
-                 "reproduce_peak_mib", "map_wall_s", "map_peak_mib", "machine", "versions")
+                 "reproduce_peak_mib", "map_wall_s", "map_peak_mib", "mismatch_wall_s", "mismatch_peak_mib",
+                 "qlv_over_exponential", "machine", "versions")
 """Top-level keys of the benchmark's JSON (issue 5 §1)."""
 
