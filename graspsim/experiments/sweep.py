@@ -218,6 +218,7 @@ class SweepPlan:
             reference_spec=self.scenario.reference_spec,
             conventions=self.scenario.conventions,
             plant_tissue=self.scenario.plant_tissue,  # the plant's law (None: the exponential, as before)
+            model_tissue=self.scenario.model_tissue,  # the belief's law (None: the exponential)
         )
         return {
             "scenario": base.as_dict(),
