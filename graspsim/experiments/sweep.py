@@ -217,8 +217,6 @@ class SweepPlan:
             weights=self.scenario.weights,
             reference_spec=self.scenario.reference_spec,
             conventions=self.scenario.conventions,
-            plant_tissue=self.scenario.plant_tissue,  # the plant's law (None: the exponential, as before)
-            model_tissue=self.scenario.model_tissue,  # the belief's law (None: the exponential)
         )
         return {
             "scenario": base.as_dict(),
