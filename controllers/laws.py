@@ -28,6 +28,8 @@ FLDB_TISSUE = 5
 """FLDB on any believed tissue model, with an open-loop observer of its internal states (:func:`fldb_tissue_law`)."""
 TABLE_EKF_TISSUE = 6
 """TABLE_EKF with the n-state EKF of any believed tissue model (:func:`table_ekf_tissue_law`)."""
+TABLE_IDENT = 7
+"""u_k = table[k, 0] while an online estimator of the state and the tissue runs: ``mpc-adaptive``."""
 
 
 @register_jitable(inline="always")
@@ -155,12 +157,24 @@ def table_ekf_tissue_law(params, state, row, y1, y2):
     return u
 
 
+@register_jitable(inline="always")
+def table_ident_law(params, state, row, y1, y2):
+    """The planned force, with the online estimator (the joint EKF) corrected by y and predicted under it.
+
+    params, state: the estimator's arrays of :mod:`graspsim.controllers.identification`.
+    """
+    ident_correct(params, state, y1, y2)
+    u = row[0]
+    ident_predict(params, state, u)
+    return u
+
+
 KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF", FLDB_ADAPTIVE: "FLDB_ADAPTIVE",
-         FLDB_TISSUE: "FLDB_TISSUE", TABLE_EKF_TISSUE: "TABLE_EKF_TISSUE"}
+         FLDB_TISSUE: "FLDB_TISSUE", TABLE_EKF_TISSUE: "TABLE_EKF_TISSUE", TABLE_IDENT: "TABLE_IDENT"}
 """Every law kind :func:`evaluate` knows, by number."""
 
 ALLOWED_KINDS = ("allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE), 5 (FLDB_TISSUE), "
-                 "6 (TABLE_EKF_TISSUE)")
+                 "6 (TABLE_EKF_TISSUE), 7 (TABLE_IDENT)")
 
 UNKNOWN_KIND = "unknown law kind; " + ALLOWED_KINDS
 """The error of :func:`evaluate`: one constant string, because numba before 0.68 cannot lower a
@@ -189,4 +203,6 @@ def evaluate(kind, params, state, row, y1, y2):
         return fldb_tissue_law(params, state, row, y1, y2)
     if kind == TABLE_EKF_TISSUE:
         return table_ekf_tissue_law(params, state, row, y1, y2)
+    if kind == TABLE_IDENT:
+        return table_ident_law(params, state, row, y1, y2)
     raise ValueError(UNKNOWN_KIND)

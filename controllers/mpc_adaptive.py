@@ -1,0 +1,168 @@
+"""Adaptive MPC: the MPC of Sec. IV-D on the tissue as it is being learned (issue 10 Sec. 3).
+
+Certainty equivalence at every re-plan. Between re-plans the joint EKF of
+:mod:`graspsim.controllers.identification` (state x1, x2, ln alpha, ln beta [, ln d]) is corrected
+with every measurement and predicted under every applied force, by the law
+:data:`graspsim.controllers.laws.TABLE_IDENT` (the plan's force per sample, as ``mpc``'s
+:data:`~graspsim.controllers.laws.TABLE_EKF`), on both paths and both backends. At a re-plan
+sample t_c the filter's corrected estimate gives
+
+* the initial state x0 = x_hat_{c|c} of the plan (as ``mpc``'s EKF does), and
+* the model of the plan: alpha_c, beta_c (and d_c when the filter estimates it) in place of the
+  belief's, in the dynamics of Eq. 3, the steady input u_r of Eq. 5 and the feedforward u_ff
+  of Eq. 1 along the reference (the plan is u = u_ff + delta on the model it is solved on);
+  the task (x_r, the weights with rho resolved on the task, Eq. 25) does not change.
+
+The model's values enter the collocation NLP as parameters: :func:`controllers.transcription.problem`
+returns the problem of the same structure bound to the new values (no rebuild, when the
+transcription carries the values as NLP parameters; otherwise one build per distinct model,
+cached). The filter starts at the belief, so the first plan is ``mpc``'s.
+
+``adapt=False`` keeps the belief's model in every plan (the joint EKF then only gives x0): the
+control experiment that isolates what adaptation buys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+from typing import Any
+
+import numpy as np
+
+from graspsim.controllers import laws
+from graspsim.controllers.base import register
+from graspsim.controllers.estimators import EKFSettings
+from graspsim.controllers.feedforward import feedforward_force, sample_times
+from graspsim.controllers.identification import (
+    JointEKFSettings,
+    estimate_report,
+    ident_correct,
+    ident_parameters,
+    joint_ekf_params,
+)
+from graspsim.controllers.mpc import MPC
+from graspsim.controllers.transcription import TranscriptionOptions, problem
+from graspsim.errors import ConfigError
+
+
+@register("mpc-adaptive")
+class AdaptiveMPC(MPC):
+    """MPC re-planning on the joint EKF's current (alpha, beta [, d]) and state estimate.
+
+    Args:
+        ekf: :class:`~controllers.identification.JointEKFSettings` of the joint EKF.
+        adapt: plan on the EKF's parameters (default) or on the belief's (x0 only from the EKF).
+        Every other option is :class:`~controllers.mpc.MPC`'s (``estimator`` is the joint EKF).
+    """
+
+    def __init__(self, *, ekf: JointEKFSettings = JointEKFSettings(), adapt: bool = True,
+                 prediction_horizon: float = 1.0, applied_horizon: float = 1.0, control_interval: float = 0.01,
+                 control: str = "hold", feedforward: bool = True, input_limit: float | None = None,
+                 terminal_weights: tuple[float, float] = (0.0, 0.0), warm_start: str = "primal_dual",
+                 degree: int = 3, scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500,
+                 solver: str = "fatrop") -> None:
+        if not isinstance(ekf, JointEKFSettings):
+            raise ConfigError("ekf", ekf, "allowed: a JointEKFSettings")
+        if not isinstance(adapt, bool):
+            raise ConfigError("adapt", adapt, "allowed: true or false")
+        MPC.__init__(self, prediction_horizon=prediction_horizon, applied_horizon=applied_horizon,
+                     control_interval=control_interval, control=control, feedforward=feedforward,
+                     input_limit=input_limit, terminal_weights=terminal_weights, estimator="ekf",
+                     ekf=EKFSettings(), warm_start=warm_start, degree=degree, scheme=scheme, tol=tol,
+                     max_iter=max_iter, solver=solver, mode="converged")
+        self.joint_ekf = ekf  # the joint EKF's settings (``self.ekf``, MPC's state-only EKF, is unused)
+        self.adapt = adapt
+        self._estimator_params = np.zeros(0)
+        self._initial = np.zeros(0)
+
+    def check(self, scenario) -> None:
+        super().check(scenario)
+        if scenario.model_tissue is not None:
+            raise ConfigError("model_tissue", scenario.belief_record.name,
+                              "allowed: the exponential model for mpc-adaptive (the joint EKF learns its alpha, beta)")
+        joint_ekf_params(scenario, self.joint_ekf)  # refuses bad settings before any work
+
+    def reset(self, scenario) -> None:
+        super().reset(scenario)
+        self._cur_reference = None
+        self._kind = laws.TABLE_IDENT
+        ep, s0 = joint_ekf_params(scenario, self.joint_ekf)
+        self._params, self._state = np.ascontiguousarray(ep), s0.copy()
+        self._estimator_params, self._initial = ep.copy(), s0.copy()
+        self._belief = scenario.belief
+        self._weights = scenario.task_weights
+        self._t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
+        self._model = self._belief
+
+    # ------------------------------------------------------------------ the re-plan's model
+    def _estimate(self, y) -> np.ndarray:
+        """x_hat_{c|c}; binds the plan's problem, reference window and feedforward to the estimate."""
+        s = self._state.copy()  # the law applies this very correction at this sample
+        y2 = float(y[1]) if len(y) > 1 else float("nan")
+        ident_correct(self._params, s, float(y[0]), y2)
+        if self.adapt:
+            a, b, d = ident_parameters(self._params, s)
+            self._model = replace(self._belief, alpha=float(a), beta=float(b), damping=float(d))
+        model = self._model
+        self._cur_reference = replace(self._reference, model=model)
+        self._problem = problem(model, self._weights, self.n_intervals, self.transcription)
+        self._problem_cold = (problem(model, self._weights, self.n_intervals, self._cold)
+                              if self.transcription.warm_start else self._problem)
+        k = self._next
+        k1 = min(k + self._n_applied, self._n)
+        if self.transcription.feedforward:
+            self._uff[k:k1] = feedforward_force(self._cur_reference, self._t_mid[k:k1])
+        return s[:2].copy()
+
+    def _ref_window(self, k: int):
+        """The reference over the horizon from sample k with u_r, u_ff of the current model."""
+        if getattr(self, "_cur_reference", None) is None:
+            return super()._ref_window(k)
+        return self._problem.reference_samples(self._cur_reference, k * self._dt)
+
+    def _plan(self, k: int, t: float, y) -> None:
+        super()._plan(k, t, y)
+        m = self._model
+        self.solves[-1]["model"] = {"alpha": m.alpha, "beta": m.beta, "damping": m.damping}
+
+    def resolve(self, i: int, *, solver: str = "ipopt"):
+        """Solve recorded problem ``i`` again, cold, on the model it was solved on (see :meth:`MPC.resolve`)."""
+        rec = self.solves[i]
+        model = replace(self._belief, **rec["model"])
+        ref = replace(self._reference, model=model)
+        opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
+        pr = problem(model, self._weights, self.n_intervals, opts)
+        return pr.solve(rec["x0"], pr.reference_samples(ref, rec["k"] * self._dt), t0=rec["t"],
+                        x_final=self._terminal_reference(rec["t"]), terminal_weights=self.terminal_weights,
+                        input_limit=self.input_limit)
+
+    def act(self, k, t, y) -> float:
+        if k == self._next:
+            self._plan(k, t, y)
+        return laws.table_ident_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
+
+    @property
+    def estimator_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(params, initial state) of the joint EKF of the last reset: for :func:`identification.replay`."""
+        return self._estimator_params.copy(), self._initial.copy()
+
+    def trace(self) -> dict[str, np.ndarray]:
+        k1 = self.n_intervals + 1
+        out = {
+            "plan_time": np.array([s["t"] for s in self.solves], dtype=float),
+            "plan_index": np.array([i for i, _ in self.plan_states], dtype=np.int64),
+            "plan_state": np.array([x for _, x in self.plan_states], dtype=float).reshape(-1, k1, 3),
+        }
+        if self._estimator_params.size:
+            out["estimator_params"] = self._estimator_params.copy()
+            out["estimator_initial"] = self._initial.copy()
+        return out
+
+    def info(self) -> dict[str, Any]:
+        out = super().info()
+        out["estimator"] = "joint_ekf"
+        out["ekf"] = asdict(self.joint_ekf)
+        out["adapt"] = self.adapt
+        if self._estimator_params.size:
+            out["estimates"] = estimate_report(self._params, self._state, "ekf")
+        return out
