@@ -127,5 +127,5 @@ def make(name: str, **options: Any) -> Controller:
 def _load_all() -> None:
     import importlib
 
-    for mod in ("feedforward", "pid", "fldb", "olopt", "mpc", "fldb_adaptive", "mpc_adaptive"):
+    for mod in ("feedforward", "pid", "fldb", "olopt", "mpc", "fldb_adaptive", "mpc_adaptive", "mpc_robust"):
         importlib.import_module(f"graspsim.controllers.{mod}")
