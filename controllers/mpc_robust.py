@@ -50,6 +50,8 @@ from graspsim.controllers.transcription import TranscriptionOptions, _nlpsol, _s
 from graspsim.errors import ConfigError, SolverError
 
 MAX_SCENARIOS = 50
+_TREES: dict = {}
+"""Built scenario trees by (models, weights, K, options, shared intervals), the 8 latest."""
 
 
 def scenario_grid(scale=(0.5, 2.0), points: int = 3, scenarios=None) -> list[tuple[float, float]]:
@@ -188,12 +190,12 @@ class RobustMPC(MPC):
                  scenarios: tuple | None = None, prediction_horizon: float = 1.0, applied_horizon: float = 1.0,
                  control_interval: float = 0.01, control: str = "hold", feedforward: bool = True,
                  input_limit: float | None = None, terminal_weights: tuple[float, float] = (0.0, 0.0),
-                 ekf: EKFSettings = EKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
+                 estimator: str = "ekf", ekf: EKFSettings = EKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
                  scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500) -> None:
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
         MPC.__init__(self, prediction_horizon=prediction_horizon, applied_horizon=applied_horizon,
                      control_interval=control_interval, control=control, feedforward=feedforward,
-                     input_limit=input_limit, terminal_weights=terminal_weights, estimator="ekf", ekf=ekf,
+                     input_limit=input_limit, terminal_weights=terminal_weights, estimator=estimator, ekf=ekf,
                      warm_start=warm_start, degree=degree, scheme=scheme, tol=tol, max_iter=max_iter,
                      solver="ipopt", mode="converged")
         self.scenario_scale = tuple(float(v) for v in scenario_scale)
@@ -213,8 +215,14 @@ class RobustMPC(MPC):
         n_shared = max(1, self.n_applied_intervals)
         trees = {}
         for opts in {self.transcription, self._cold}:
-            prs = [problem(m, scenario.task_weights, self.n_intervals, opts) for m in models]
-            trees[opts] = ScenarioTree(prs, refs, n_shared, opts)
+            key = (tuple(models), scenario.task_weights, self.n_intervals, opts, n_shared)
+            if key not in _TREES:  # built once per structure and grid, as the transcription's problems
+                prs = [problem(m, scenario.task_weights, self.n_intervals, opts) for m in models]
+                if len(_TREES) >= 8:
+                    _TREES.pop(next(iter(_TREES)))
+                _TREES[key] = ScenarioTree(prs, refs, n_shared, opts)
+            trees[opts] = _TREES[key]
+            trees[opts].references = refs  # the task's reference of this run, u_r and u_ff of each model
         self._problem = trees[self.transcription]
         self._problem_cold = trees[self._cold]
         if self.transcription.feedforward:  # the applied force is scenario 1's u_ff + delta

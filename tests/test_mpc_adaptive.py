@@ -1,0 +1,130 @@
+"""mpc-adaptive and mpc-robust (issue 10 Sec. 3, 5, 7).
+
+Truths we did not write: ``mpc``'s own plan (a scenario tree of equal scenarios is S copies of
+its NLP), the plant's parameters (the joint EKF's estimates must cover them), and the plain
+Python loop (the compiled law must reproduce it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graspsim.cli import main
+from graspsim.controllers import make
+from graspsim.controllers.mpc_robust import MAX_SCENARIOS, scenario_grid
+from graspsim.errors import ConfigError
+from graspsim.params import TissueParams
+from graspsim.presets import Scenario
+from graspsim.reference import ReferenceSpec
+from graspsim.runner import run
+
+SHORT = ReferenceSpec(hold_start=0.5, hold_end=1.0, ramp_down_end=1.5, corner_width=0.1, t_final=2.0)
+TRUTH = TissueParams(alpha=60.0)
+MODEL = TissueParams(alpha=25.0)
+
+
+def test_robust_with_equal_scenarios_is_mpc():
+    """Three scenarios equal to the belief: the tree is three copies of mpc's NLP, one optimum.
+
+    Both solved by IPOPT to tol = 1e-10 on the scaled problem (objective J/rho ~ 1): J to 1e-9
+    relative, the plans' forces to 1e-7 N (measured: 2e-13, 1e-10 N). At 5 %/5 % noise, so the
+    re-plans start from the EKF's noisy estimates, re-planning every 0.1 s (10 shared intervals).
+    """
+    sc = Scenario(reference_spec=SHORT).with_noise(5.0, 5.0, seed=1)
+    a = make("mpc", applied_horizon=0.1, solver="ipopt")
+    ra = run(a, sc, fast=False)
+    b = make("mpc-robust", applied_horizon=0.1, scenarios=((1, 1), (1, 1), (1, 1)))
+    rb = run(b, sc, fast=False)
+    assert rb.cost.total == pytest.approx(ra.cost.total, rel=1e-9)
+    assert len(a.plans) == len(b.plans) == 20
+    assert max(float(np.max(np.abs(p - q))) for p, q in zip(a.plans, b.plans)) <= 1e-7
+    assert b.info()["scenarios"] == [[1.0, 1.0]] * 3
+
+
+def test_robust_grid_and_bad_input():
+    """The default grid is 3 x 3 factors 0.5, 1, 2, the belief first; 0 or > 50 scenarios are refused."""
+    g = scenario_grid()
+    assert len(g) == 9 and g[0] == pytest.approx((1.0, 1.0))
+    assert sorted({round(a, 12) for a, _ in g}) == [0.5, 1.0, 2.0]
+    with pytest.raises(ConfigError, match="scenarios"):
+        make("mpc-robust", scenario_points=8)  # 64 scenarios
+    with pytest.raises(ConfigError, match="scenarios"):
+        make("mpc-robust", scenarios=())
+    assert len(scenario_grid(points=7)) == 49 <= MAX_SCENARIOS
+    with pytest.raises(ConfigError, match="scenario_scale"):
+        make("mpc-robust", scenario_scale=(2.0, 0.5))
+
+
+def test_robust_cli_refuses_too_many_scenarios(tmp_path, capsys):
+    """Exit 2 with one line naming the count and what is allowed, writing nothing."""
+    out = tmp_path / "out"
+    code = main(["run", "--controller", "mpc-robust", "--set", "scenario_points=8", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "64" in err[0] and "1..50" in err[0]
+    assert not out.exists()
+
+
+def test_robust_single_true_scenario_tracks_like_the_known_model():
+    """One scenario at the truth's alpha (2.4 x 25 = 60 N), measured state: the plan is mpc's on the truth.
+
+    Noise-free the only difference is the plan's model; the known-model mpc's J is the truth here
+    (the same NLP, IPOPT against fatrop at tol 1e-10: 1e-8 relative).
+    """
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL)
+    known = run(make("mpc", applied_horizon=0.1, estimator="measurement"), Scenario(reference_spec=SHORT, tissue=TRUTH),
+                fast=False)
+    rob = run(make("mpc-robust", applied_horizon=0.1, estimator="measurement", scenarios=((2.4, 1.0),)), sc, fast=False)
+    assert rob.cost.total == pytest.approx(known.cost.total, rel=1e-8)
+
+
+@pytest.mark.parametrize("noise", [0.0, 5.0])
+def test_adaptive_with_the_true_model_is_close_to_mpc(noise):
+    """Model = truth: mpc-adaptive plans on the joint EKF's estimate, which starts at the truth.
+
+    It differs from mpc by (1) the estimator of x0 (the joint EKF carries the parameters'
+    uncertainty, a prior of 0.7 in ln alpha, ln beta, so its gain on x differs) and (2) the plan's
+    model error, the estimate's transient. (2) is checked on its own: at the end the estimates are
+    within 3 of their own sigma of the truth. The J tolerance, 25 %, is a margin over the measured
+    (J_adaptive / J_mpc = 0.91 at 5 %/5 %, seed 1; the estimate's relative error over the run is
+    ~2 sigma_ln ~ 10 %, which moves the hold force by as much), not a derived bound.
+    """
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH).with_noise(noise, noise, seed=1)
+    ref = run(make("mpc", applied_horizon=0.1), sc, fast=False)
+    ctrl = make("mpc-adaptive", applied_horizon=0.1)
+    ad = run(ctrl, sc, fast=False)
+    e = ad.controller_info["estimates"]
+    assert abs(math.log(e["alpha"] / TRUTH.alpha)) <= 3 * e["log_sigma"]["alpha"] + 1e-9
+    assert abs(math.log(e["beta"] / TRUTH.beta)) <= 3 * e["log_sigma"]["beta"] + 1e-9
+    assert ad.cost.total == pytest.approx(ref.cost.total, rel=0.25)
+
+
+def test_adaptive_learns_and_beats_the_nominal_mpc():
+    """Truth alpha 60, model 25, 5 %/5 % noise: the EKF's estimate ends within 3 sigma of 60 N, and
+    re-planning on it costs less than a tenth of mpc's plan on the wrong model (measured 1/84).
+    The first plan is on the belief (the filter starts there; exp(ln 25) to round-off)."""
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=1)
+    nominal = run(make("mpc", applied_horizon=0.1), sc, fast=False)
+    ctrl = make("mpc-adaptive", applied_horizon=0.1)
+    ad = run(ctrl, sc, fast=False)
+    e = ad.controller_info["estimates"]
+    assert abs(math.log(e["alpha"] / TRUTH.alpha)) <= 3 * e["log_sigma"]["alpha"]
+    assert ad.cost.total < 0.1 * nominal.cost.total
+    models = [s["model"]["alpha"] for s in ctrl.info()["solves"]]
+    assert models[0] == pytest.approx(MODEL.alpha, rel=1e-12) and abs(models[-1] - TRUTH.alpha) < abs(models[0] - TRUTH.alpha)
+
+
+def test_adaptive_fast_path_equals_plain_path():
+    """The compiled law (TABLE_IDENT) against the plain loop: test_runner's bound, 1e-12 of scale."""
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=11)
+    fast = run(make("mpc-adaptive", applied_horizon=0.25), sc, fast=True)
+    plain = run(make("mpc-adaptive", applied_horizon=0.25), sc, fast=False)
+    rel = 1e-12
+    assert np.max(np.abs(fast.x - plain.x)) <= rel * np.max(np.abs(fast.x))
+    assert np.max(np.abs(fast.u_cmd - plain.u_cmd)) <= rel * np.max(np.abs(fast.u_cmd))
+    assert fast.cost.total == pytest.approx(plain.cost.total, rel=rel)
+    assert fast.controller_info["estimates"]["alpha"] == pytest.approx(
+        plain.controller_info["estimates"]["alpha"], rel=1e-12)
