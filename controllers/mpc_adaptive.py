@@ -41,7 +41,7 @@ from graspsim.controllers.identification import (
     joint_ekf_params,
 )
 from graspsim.controllers.mpc import MPC
-from graspsim.controllers.transcription import TranscriptionOptions, problem
+from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions, problem
 from graspsim.errors import ConfigError
 
 
@@ -105,14 +105,23 @@ class AdaptiveMPC(MPC):
             self._model = replace(self._belief, alpha=float(a), beta=float(b), damping=float(d))
         model = self._model
         self._cur_reference = replace(self._reference, model=model)
-        self._problem = problem(model, self._weights, self.n_intervals, self.transcription)
-        self._problem_cold = (problem(model, self._weights, self.n_intervals, self._cold)
-                              if self.transcription.warm_start else self._problem)
+        self._problem = self._bound(model, self.transcription)
+        if self._prev is None:  # the cold solver only makes the first plan
+            self._problem_cold = (self._bound(model, self._cold) if self.transcription.warm_start
+                                  else self._problem)
         k = self._next
         k1 = min(k + self._n_applied, self._n)
         if self.transcription.feedforward:
             self._uff[k:k1] = feedforward_force(self._cur_reference, self._t_mid[k:k1])
         return s[:2].copy()
+
+    def _bound(self, model, options: TranscriptionOptions):
+        """The collocation problem on ``model``: the built structure re-bound to its values when the
+        transcription carries them as NLP parameters (``CollocationProblem.bind``), else a new build,
+        not cached (one per estimate would pile up in the transcription's cache)."""
+        if model == self._belief or hasattr(CollocationProblem, "bind"):
+            return problem(model, self._weights, self.n_intervals, options)
+        return CollocationProblem(model, self._weights, self.n_intervals, options)
 
     def _ref_window(self, k: int):
         """The reference over the horizon from sample k with u_r, u_ff of the current model."""

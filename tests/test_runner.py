@@ -11,7 +11,8 @@ from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run
 
 
-CONTROLLERS = ("feedforward", "fldb", "fldb-adaptive", "mpc", "mpc_fast", "mpc_rti", "olopt", "pid")
+CONTROLLERS = ("feedforward", "fldb", "fldb-adaptive", "mpc", "mpc-adaptive", "mpc-robust", "mpc_fast", "mpc_rti", "olopt",
+               "pid")
 
 
 def test_every_controller_is_checked_fast_against_plain():
