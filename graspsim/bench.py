@@ -176,15 +176,15 @@ def adaptive_runs(scenario: Scenario, *, repeats: int) -> dict[str, Any]:
 
 
 def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, robust_horizon: float = 0.1,
-                        robust_t_final: float | None = None) -> dict[str, Any]:
+                        robust_reference: ReferenceSpec | None = None) -> dict[str, Any]:
     """Per-solve times of ``mpc-adaptive`` and of ``mpc-robust`` (9 scenarios) (issue 10 Sec. 6: <= 3 ms, <= 20 ms).
 
     Both at 5 %/5 % noise, the model at alpha 25 N against a truth of 60 N. ``mpc-adaptive``
     re-plans every ``adaptive_horizon`` on the joint EKF's estimate (median of the warm NLP solves;
     ``per_replan_ms``: the whole re-plan, binding the new model, its reference window and
     feedforward included, mean over the run). ``mpc-robust`` (3 x 3 factors 0.5..2 of the model's
-    alpha, beta; IPOPT on the stacked NLP) re-plans every ``robust_horizon`` over the first
-    ``robust_t_final`` seconds of the run (None: all of it).
+    alpha, beta; IPOPT on the stacked NLP) re-plans every ``robust_horizon`` over the reference
+    ``robust_reference`` (None: the scenario's; the solve's size is the horizon's, not the run's).
     """
     sc = replace(scenario.with_noise(5.0, 5.0, seed=0), tissue=replace(scenario.tissue, alpha=60.0),
                  model=replace(scenario.tissue, alpha=25.0))
@@ -202,8 +202,7 @@ def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, r
         "p99": float(np.percentile(walls, 99)) if walls.size else float("nan"),
         "per_replan_ms": 1e3 * wall / max(1, len(ad.solves)), "n_solves": len(ad.solves),
         "applied_horizon_s": adaptive_horizon, "run_wall_s": wall}
-    rsc = sc if robust_t_final is None else replace(
-        sc, reference_spec=replace(sc.reference_spec, t_final=robust_t_final))
+    rsc = sc if robust_reference is None else replace(sc, reference_spec=robust_reference)
     rb = make("mpc-robust", applied_horizon=robust_horizon)
     rb.reset(rsc.for_controllers())  # builds the stacked NLPs outside the timed run
     t0 = time.perf_counter()
@@ -581,7 +580,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
     out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100, n_variant_steps=20 if quick else 200))
     out.update(mpc_learning_solves(scenario, adaptive_horizon=0.1 if quick else 0.01,
-                                   robust_t_final=None if quick else 4.0))
+                                   robust_reference=QUICK_REFERENCE))
     out.update(do_mpc_comparison(scenario, n_problems=5 if quick else 100))
     if skip_commands:
         out.update({f"{name}_{what}": None for name in COMMANDS
