@@ -95,13 +95,17 @@ class AdaptiveMPC(MPC):
         self._model = self._belief
 
     # ------------------------------------------------------------------ the re-plan's model
-    def _estimate(self, y) -> np.ndarray:
-        """x_hat_{c|c}; binds the plan's problem, reference window and feedforward to the estimate."""
-        s = self._state.copy()  # the law applies this very correction at this sample
+    def _corrected(self, y) -> np.ndarray:
+        """The joint EKF's state corrected by y at this sample (a copy: the law applies this very correction)."""
+        s = self._state.copy()
         y2 = float(y[1]) if len(y) > 1 else float("nan")
         ident_correct(self._params, s, float(y[0]), y2)
+        return s
+
+    def _update_model(self, k: int, y) -> None:
+        """Bind the plan's problem, reference window and feedforward to the estimate at sample k."""
         if self.adapt:
-            a, b, d = ident_parameters(self._params, s)
+            a, b, d = ident_parameters(self._params, self._corrected(y))
             self._model = replace(self._belief, alpha=float(a), beta=float(b), damping=float(d))
         model = self._model
         self._cur_reference = replace(self._reference, model=model)
@@ -109,11 +113,13 @@ class AdaptiveMPC(MPC):
         if self._prev is None:  # the cold solver only makes the first plan
             self._problem_cold = (self._bound(model, self._cold) if self.transcription.warm_start
                                   else self._problem)
-        k = self._next
         k1 = min(k + self._n_applied, self._n)
         if self.transcription.feedforward:
             self._uff[k:k1] = feedforward_force(self._cur_reference, self._t_mid[k:k1])
-        return s[:2].copy()
+
+    def _estimate(self, y, ref=None) -> np.ndarray:
+        """x_hat_{c|c}, the plan's initial state."""
+        return self._corrected(y)[:2].copy()
 
     def _bound(self, model, options: TranscriptionOptions):
         """The collocation problem on ``model``: the built structure re-bound to its values when the
@@ -130,6 +136,7 @@ class AdaptiveMPC(MPC):
         return self._problem.reference_samples(self._cur_reference, k * self._dt)
 
     def _plan(self, k: int, t: float, y) -> None:
+        self._update_model(k, y)  # before MPC's _plan picks the problem and the reference window
         super()._plan(k, t, y)
         m = self._model
         self.solves[-1]["model"] = {"alpha": m.alpha, "beta": m.beta, "damping": m.damping}
