@@ -96,6 +96,7 @@ class ScenarioTree:
         self.S = S = len(self.problems)
         self.K, self.d, self.nu, self.nw, self.ng = pr0.K, pr0.d, pr0.nu, pr0.nw, pr0.ng
         self.nx = getattr(pr0, "nx", 2)  # the model's state size (2: the exponential law)
+        self.n_internal = getattr(pr0, "n_internal", 0)  # internal states of the model (none)
         self.n_shared = ns = min(int(n_shared), pr0.K)
         self.np_ = int(pr0.nlp["p"].numel())
         self.weights = np.full(S, 1.0 / S)
