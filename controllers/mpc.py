@@ -94,6 +94,7 @@ from graspsim.controllers.transcription import (
     SOLVERS,
     ReferenceWindow,
     TranscriptionOptions,
+    check_model,
     feedforward_samples,
     problem,
     sample_plan,
@@ -117,18 +118,6 @@ def _intervals(field: str, horizon: float, control_interval: float) -> int:
     except ConfigError:
         raise ConfigError(field, horizon,
                           f"allowed: a whole multiple of control_interval = {control_interval:g} s") from None
-
-
-def refuse_n_state_belief(name: str, scenario) -> None:
-    """OLOPT and MPC plan on the 2-state exponential model: refuse another believed law, before any run.
-
-    (The n-state CasADi transcription lifts this; the EKF of MPC already takes any model.)
-    """
-    rec = scenario.model_tissue
-    if rec is not None:
-        raise ConfigError("--model-tissue", rec.model,
-                          f"allowed: exponential for {name} (its CasADi plan is 2-state; "
-                          "fldb, feedforward and pid take any model)")
 
 
 @register("mpc")
@@ -247,12 +236,12 @@ class MPC(Controller):
 
     # ------------------------------------------------------------------ run
     def check(self, scenario) -> None:
+        check_model(scenario.belief, scenario.model_tissue)
         if self.estimator == "measurement" and scenario.conventions.measurement != "position_velocity":
             raise ConfigError("estimator", self.estimator,
                               "allowed: 'ekf' when only the position is measured")
         samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
         self._samples_per_replan(scenario.conventions.sample_period)
-        refuse_n_state_belief(self.name, scenario)
 
     def _samples_per_replan(self, dt: float) -> int:
         """t_a / dt as a whole number, or ConfigError naming ``applied_horizon``."""
@@ -272,9 +261,10 @@ class MPC(Controller):
         self._reference = scenario.belief_reference  # the task's x_r, the model's u_r
         self._dt = dt
         # one solver per structure, reused by every solve (cold one for the first solve)
-        self._problem = problem(scenario.belief, scenario.task_weights, self.n_intervals, self.transcription)
+        model = scenario.model_tissue  # the belief's law (None: the exponential of scenario.belief)
+        self._problem = problem(scenario.belief, scenario.task_weights, self.n_intervals, self.transcription, model)
         self._problem_cold = (
-            problem(scenario.belief, scenario.task_weights, self.n_intervals, self._cold)
+            problem(scenario.belief, scenario.task_weights, self.n_intervals, self._cold, model)
             if self.transcription.warm_start else self._problem
         )
         self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback,
@@ -287,10 +277,11 @@ class MPC(Controller):
         self._ref_tables = {0: self._problem.reference_table(self._reference, self._n_mesh)}
         x1r, x2r, _ = self._reference.evaluate(np.arange(self._n) * dt + self.prediction_horizon)
         self._terminal_table = np.stack([x1r, x2r], axis=1)
-        self._uff = feedforward_samples(self.transcription, self._reference, self._n, dt)
+        self._uff = feedforward_samples(self.transcription, self._reference, self._n, dt, model)
         self._table = np.zeros((self._n, 1))
         self._next = 0
         self._prev = None
+        self._prev_solution = None
         self.solves = []
         self.plans = []
         self.plan_index = []
@@ -304,18 +295,32 @@ class MPC(Controller):
             self._params = np.zeros(1)
             self._state = np.zeros(1)
 
-    def _estimate(self, y) -> np.ndarray:
+    def _estimate(self, y, ref: ReferenceWindow) -> np.ndarray:
+        """The plan's initial state (x1, x2, z_1..z_n) at this sample.
+
+        ``"ekf"``: the filter's corrected estimate; ``"measurement"``: the measured (x1, x2), and a
+        model with internal states (nothing measures them) takes them from the previous plan's
+        prediction at this time (:meth:`CollocationProblem.state_at`), the first plan from the
+        reference (the tissue at rest at t = 0).
+        """
         if self.estimator == "ekf":
             s = self._state.copy()  # the law applies this very correction at this sample
             self._correct(self._params, s, float(y[0]))
-            return s[:2]
-        return np.array([y[0], y[1]], dtype=float)
+            return s[:self._problem.nx]  # (x1, x2, z): the n-state filter's estimate of the model's state
+        x = np.array([y[0], y[1]], dtype=float)
+        pr = self._problem
+        if pr.n_internal:
+            z = (ref.mesh[0, pr._state_cols[2:]] if self._prev_solution is None
+                 else pr.state_at(self._prev_solution, self._t)[2:])
+            x = np.concatenate([x, z])
+        return x
 
     def _plan(self, k: int, t: float, y) -> None:
         """Solve at sample k and write the applied part of the plan into table rows k.. ."""
-        x0 = self._estimate(y)
         pr = self._problem if self._prev is not None else self._problem_cold
         ref = self._ref_window(k)
+        self._t = t
+        x0 = self._estimate(y, ref)
         start = None
         if self._prev is not None and self.warm_start != "none":
             # re-plans inside an interval (t_a < h) start from the previous solution as it is
@@ -330,6 +335,7 @@ class MPC(Controller):
             terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
         )
         self._prev = sol.raw
+        self._prev_solution = sol
         k1 = min(k + self._n_applied, self._n)
         n_used = -(-(k1 - k) // self._per)  # intervals of the plan applied (the first, for t_a < h)
         u = self._uff[k:k1] + sample_plan(self.transcription, sol.control[:n_used], self._per)[: k1 - k]
@@ -354,7 +360,7 @@ class MPC(Controller):
             return
         self.plans.append(sol.u)
         self.plan_index.append(i)
-        self.plan_states.append((i, np.column_stack([sol.t_mesh, sol.x_mesh])))
+        self.plan_states.append((i, np.column_stack([sol.t_mesh, sol.x_mesh[:, :2]])))
         if len(self.plan_states) > max(2, PLAN_STATE_VALUES // (3 * (self.n_intervals + 1))):
             # keep every other: the multiples of 2 * every
             self.plan_states = self.plan_states[::2]
@@ -414,7 +420,7 @@ class MPC(Controller):
         Returns the :class:`~controllers.transcription.CollocationSolution`.
         """
         opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
-        pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts)
+        pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts, self._problem.model)
         a = self.recorded_problem(i)
         return pr.solve(a.pop("x0"), a.pop("ref"), **a)
 

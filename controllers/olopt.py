@@ -39,11 +39,11 @@ import numpy as np
 from graspsim import heap
 from graspsim.controllers import laws
 from graspsim.controllers.base import CompiledLaw, Controller, register
-from graspsim.controllers.mpc import refuse_n_state_belief
 from graspsim.controllers.transcription import (
     CollocationProblem,
     CollocationSolution,
     TranscriptionOptions,
+    check_model,
     feedforward_samples,
     problem,
     sample_plan,
@@ -65,6 +65,8 @@ def _key(scenario, options: TranscriptionOptions, input_limit) -> str:
         "transcription": asdict(options),
         "input_limit": input_limit,
     }
+    if scenario.model_tissue is not None:  # another law than the exponential of "tissue" (key unchanged without)
+        spec["model_tissue"] = scenario.model_tissue.to_dict()
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -84,12 +86,14 @@ def solve_open_loop(
     """
     t_final = scenario.reference_spec.t_final
     K = samples_per_interval(t_final, options.control_interval)  # t_f / h whole
+    model = scenario.model_tissue  # the belief's law (None: the exponential of scenario.belief)
     if keep_problem:  # the model, the task's weights
-        pr = problem(scenario.belief, scenario.task_weights, K, options)
+        pr = problem(scenario.belief, scenario.task_weights, K, options, model)
     else:
-        pr = CollocationProblem(scenario.belief, scenario.task_weights, K, options)
-    ref = pr.reference_samples(scenario.belief_reference, 0.0)  # the task's x_r, the model's u_r
-    return pr.solve((0.0, 0.0), ref, x_final=(0.0, 0.0), input_limit=input_limit)
+        pr = CollocationProblem(scenario.belief, scenario.task_weights, K, options, model=model)
+    ref = pr.reference_samples(scenario.belief_reference, 0.0)  # the task's x_r, the model's u_r, u_ff, z_r
+    # from rest (Sec. V: x(0) = 0, the tissue relaxed) back to rest (Eq. 18, on the jaw's state)
+    return pr.solve(pr.record.rest_state(), ref, x_final=(0.0, 0.0), input_limit=input_limit)
 
 
 @register("olopt")
@@ -136,7 +140,7 @@ class OptimalOpenLoop(Controller):
         self.solution: dict | None = None
 
     def check(self, scenario) -> None:
-        refuse_n_state_belief(self.name, scenario)
+        check_model(scenario.belief, scenario.model_tissue)
         samples_per_interval(self.transcription.control_interval, scenario.conventions.sample_period)
         samples_per_interval(scenario.reference_spec.t_final, self.transcription.control_interval)
 
@@ -179,7 +183,7 @@ class OptimalOpenLoop(Controller):
         if delta.shape[0] != n:
             raise ConfigError("control_interval", self.transcription.control_interval,
                               "allowed: an interval that divides t_final")
-        u = feedforward_samples(self.transcription, scenario.belief_reference, n, dt) + delta
+        u = feedforward_samples(self.transcription, scenario.belief_reference, n, dt, scenario.model_tissue) + delta
         if self.input_limit is not None:  # the bound holds at the collocation points; keep it at every sample
             u = np.clip(u, -self.input_limit, self.input_limit)
         self._table = u[:, None].copy()

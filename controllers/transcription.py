@@ -5,6 +5,18 @@ The problem (Eq. 12, with J of Eq. 4 and the dynamics of Eq. 3)::
     min_u  int_{t0}^{t0+T} q1 (x1 - x1r)^2 + q2 (x2 - x2r)^2 + rho (u - u_r)^2 dt  [+ Phi(x(t0+T))]
     s.t.   x' = f(x) + g(x) u,   x(t0) = x0,   [x(t0+T) = x_f]   [|u| <= u_max]
 
+The state is the controllers' model's: x = (x1, x2, z_1..z_n) of any tissue model of
+:mod:`graspsim.tissues` (n = ``n_internal``; the paper's exponential has none), its dynamics
+the model's own ``force`` and ``internal_rate`` evaluated on SX
+(:func:`graspsim.tissues.dynamics.casadi_rates`, Eq. 1-3 with the model's force). The cost
+weighs the jaw's state only; x_f and Phi are on (x1, x2), the internal states are free at the end.
+
+Model values as parameters: the model's ``packed()`` vector, m and d, and the state scaling
+S, are entries of the NLP's parameter vector p, not constants of the graph. A problem is
+built once per **structure** (model name and n_internal, K, h, the options, the weights with
+rho resolved: :func:`structure_key`) and :meth:`CollocationProblem.bind` /
+:func:`problem` give it for other values with no rebuild (an adaptive MPC's re-plans).
+
 Scheme
 ------
 * Uniform mesh of ``K`` intervals of length ``h = control_interval`` (default 10 ms);
@@ -13,7 +25,9 @@ Scheme
   u(t) = u_ff(t) + delta(t), u_ff being Eq. 1 along the reference
   (:func:`graspsim.controllers.feedforward.feedforward_force`), and the NLP is written in
   the deviation from the reference, z = (x - x_r) / S, with dynamics
-  f(x_r + S z, u_ff + delta) - f(x_r, u_ff) (x_r' = f(x_r, u_ff) by Eq. 1). These vanish
+  f(x_r + S z, u_ff + delta) - f(x_r, u_ff) (x_r' = f(x_r, u_ff) by Eq. 1; x_r includes
+  z_r, the model's internal states driven along the reference from rest, and u_ff is Eq. 1
+  with the model's force, both from :func:`graspsim.controllers.feedforward.feedforward`). These vanish
   exactly at z = 0, delta = 0: **the feedforward is a feasible point of the NLP**, so the optimum
   can only cost less, and the corners of the reference (kinks of u_ff) stay out of the
   polynomials the collocation fits (the smooth correction and deviation are fitted instead;
@@ -31,9 +45,10 @@ Scheme
 * The integrand (:func:`graspsim.cost.stage_cost`) is integrated with the
   collocation quadrature weights ``B``; the reference x_r, u_r (Eq. 5) and u_ff are
   evaluated at the collocation and mesh points (:class:`ReferenceWindow`)
-  and passed as **parameters**, as is the initial state: the solver is built once
-  per structure (K, h, scheme, control, terminal condition, weights, tissue) and reused
-  for every solve (MPC re-plans, OLOPT sweeps).
+  and passed as **parameters**, as are the initial state and the model's values: the solver
+  is built once per structure (K, h, scheme, control, terminal condition, weights, the model's
+  name and number of internal states) and reused for every solve (MPC re-plans, OLOPT sweeps,
+  other values of the model).
 
 Why (issue 8, measured on the paper's liver at 0.1 ms): one force held per 10 ms interval
 without the feedforward gave J = 6.309e-7 > the feedforward's 6.185e-7; its excess over the
@@ -43,8 +58,10 @@ or the degree (5) change it by < 1e-5, and the runner's rectangle rule differs f
 quadrature by 5e-4 (O(dt): 5.8e-3, 5.0e-4, 4.9e-5 at dt = 1, 0.1, 0.01 ms, the same for
 every plan). Now: 5.985e-7 (``"collocation"``) and 5.985e-7 (``"hold"``, 7e-6 higher).
 
-Scaling: the decision states are (x1 - x1r) / max_position and (x2 - x2r) / max_velocity
-(x1 / max_position, x2 / max_velocity without the feedforward), the force is in N, and
+Scaling: the decision states are (x1 - x1r) / max_position, (x2 - x2r) / max_velocity and
+(z_i - z_ri) / peak_force (x / S without the feedforward; S of the belief's TissueParams, an
+NLP parameter: the internal states are scaled by the actuator's force, as QLV's are force
+memories in N), the force is in N, and
 the objective is J / rho (N^2 s), so the solver's tolerance ``tol`` (default 1e-10)
 applies to O(1) quantities.
 
@@ -52,7 +69,7 @@ Layout and solvers
 ------------------
 Variables and constraints are ordered stage by stage, as a multi-stage optimal-control
 problem: ``w = [z_0, u_0, zc_0, z_1, u_1, zc_1, ..., z_K]`` (z_k the scaled mesh state,
-u_k the nu control values of interval k (nu = d or 1), zc_k the 2d scaled collocation
+u_k the nu control values of interval k (nu = d or 1), zc_k the nx d scaled collocation
 states) and
 ``g = [cont_0, coll_0, x(t0) - x0, cont_1, coll_1, ..., (x(t0+T) - x_f)]`` with continuity
 written as the "gap-closing" ``z_{k+1} - sum_r D_r z_kr``. That is the structure fatrop
@@ -62,7 +79,7 @@ matrix banded for the others. ``TranscriptionOptions.solver`` picks the NLP solv
 * ``"ipopt"`` (default here, OLOPT's): IPOPT with MUMPS on the sparse KKT system;
 * ``"fatrop"``: CasADi's fatrop plugin, an IPOPT-like filter interior point that factors
   the KKT system by a Riccati recursion over the stages (manual structure N = K,
-  nx = 2, nu = nu + 2d). On MPC's problem (K = 100, d = 3) it does the same iterations as
+  nx = 2 + n, nu = nu + nx d). On MPC's problem (K = 100, d = 3) it does the same iterations as
   IPOPT at about 40 % of IPOPT's time per solve, and lands on IPOPT's optimum to ~1e-10
   (MPC's default);
 * ``"sqp"``: ``sqpmethod`` with exact Hessian and the ``qrqp`` QP solver (sparse QR): about
@@ -82,27 +99,32 @@ or its B-weighted mean over the interval (``"hold"``): :func:`graspsim.controlle
 
 from __future__ import annotations
 
+import copy
 import functools
 import threading
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 
-from graspsim.controllers.feedforward import feedforward_force, sample_times
+from graspsim import tissues
+from graspsim.controllers.feedforward import feedforward, feedforward_force, sample_times
 from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
 from graspsim.params import CostWeights, TissueParams
 from graspsim.reference import Reference
-from graspsim.tissue import casadi_dynamics
+from graspsim.tissues.base import TissueRecord
+from graspsim.tissues.dynamics import casadi_rates
+from graspsim.tissues.exponential import ExponentialParams
 
 SCHEMES = ("radau", "legendre")
 CONTROLS = ("collocation", "hold")
 SOLVERS = ("ipopt", "fatrop", "sqp")
 TERMINALS = ("fixed", "free")
 NREF = 4
-"""Reference values per collocation point: x1r [m], x2r [m/s], u_r [N] (Eq. 5), u_ff [N] (Eq. 1)."""
+"""Reference values per collocation point before the model's internal states: x1r [m], x2r [m/s],
+u_r [N] (Eq. 5), u_ff [N] (Eq. 1); then z_r1..z_rn (the model's units, N for QLV)."""
 
 
 @dataclass(frozen=True)
@@ -181,11 +203,11 @@ class CollocationSolution:
     t_mesh: np.ndarray
     """Mesh times t0 + k h, (K+1,)."""
     x_mesh: np.ndarray
-    """States at the mesh times, (K+1, 2)."""
+    """States (x1 [m], x2 [m/s], z_1..z_n) at the mesh times, (K+1, nx)."""
     t_colloc: np.ndarray
     """Collocation times, (K, d)."""
     x_colloc: np.ndarray
-    """States at the collocation points, (K, d, 2)."""
+    """States at the collocation points, (K, d, nx)."""
     u: np.ndarray
     """Force at the collocation points, u_ff + delta (or u itself), (K, d)."""
     control: np.ndarray
@@ -196,7 +218,7 @@ class CollocationSolution:
     u_ff_colloc: np.ndarray
     """u_ff of Eq. 1 along the reference at the collocation points (0 without ``feedforward``), (K, d)."""
     costate: np.ndarray
-    """Pontryagin costates lambda(t_kj) from the NLP multipliers, (K, d, 2)."""
+    """Pontryagin costates lambda(t_kj) from the NLP multipliers, (K, d, nx)."""
     objective: float
     """J of Eq. 4 over the horizon by the collocation quadrature (+ Phi), unscaled."""
     weights: np.ndarray
@@ -218,9 +240,9 @@ class ReferenceWindow:
     """
 
     points: np.ndarray
-    """(K, d, NREF): x1r [m], x2r [m/s], u_r [N], u_ff [N] at the collocation points."""
+    """(K, d, NREF + n): x1r [m], x2r [m/s], u_r [N], u_ff [N], z_r1..z_rn at the collocation points."""
     mesh: np.ndarray
-    """(K+1, NREF): the same at the mesh points t0 + k h."""
+    """(K+1, NREF + n): the same at the mesh points t0 + k h."""
 
     def __iter__(self):
         return iter((self.points, self.mesh))
@@ -240,7 +262,23 @@ class ReferenceWindow:
 
 
 class CollocationProblem:
-    """The NLP of one structure, built once; :meth:`solve` for any x0, t0 and reference."""
+    """The NLP of one structure, built once; :meth:`solve` for any x0, t0, reference and model values.
+
+    Args:
+        tissue: the controllers' belief as a :class:`~graspsim.params.TissueParams`: the jaw's
+            mass m and damping d, and the scales (max_position, max_velocity, peak_force) of S;
+            with ``model=None`` also the exponential law (alpha, beta) of Eq. 1.
+        weights: the cost weights of Eq. 4 (rho resolved on ``tissue`` when not given).
+        n_intervals: K.
+        options: the structure and solver settings.
+        model: the belief's tissue law, any :mod:`graspsim.tissues` record (its n internal states
+            make the state (p, v, z_1..z_n)); None: the exponential law of ``tissue``.
+
+    The structure (the model's name and n_internal, K, h, options, the weights) is built into the
+    NLP; the model's values (``model.packed()``, m, d) and the scaling S are entries of its
+    parameter vector p (:attr:`model_parameters`, :attr:`scale_parameters`), so :meth:`bind`
+    gives the same built NLP for other values with no rebuild.
+    """
 
     def __init__(
         self,
@@ -248,10 +286,24 @@ class CollocationProblem:
         weights: CostWeights,
         n_intervals: int,
         options: TranscriptionOptions = TranscriptionOptions(),
+        *,
+        model: TissueRecord | None = None,
     ) -> None:
         if not isinstance(n_intervals, (int, np.integer)) or n_intervals < 1:
             raise ConfigError("n_intervals", n_intervals, "allowed: an integer >= 1")
-        self.tissue, self.weights, self.options = tissue, weights, options
+        record = model_record(tissue, model)
+        self.weights, self.options = weights, options
+        self.structure = structure_key(tissue, weights, n_intervals, options, model)
+        """What the built NLP depends on: (model name, n_internal, len(packed), K, options, weights)."""
+        self.model_name = record.model
+        self.n_internal = n = record.n_internal
+        self.nx = nx = 2 + n
+        """State dimension 2 + n_internal: (x1 [m], x2 [m/s], z_1..z_n)."""
+        self.nref = nref = NREF + n
+        """Reference values per point: x1r, x2r, u_r, u_ff, z_r1..z_rn."""
+        self._state_cols = np.r_[0, 1, NREF + np.arange(n)].astype(int)
+        """Columns of the state x_r = (x1r, x2r, z_r) in a reference row."""
+        tm = tissues.model_of(record)
         self.K = K = int(n_intervals)
         self.h = h = float(options.control_interval)
         d = options.degree
@@ -261,23 +313,33 @@ class CollocationProblem:
         q1, q2, rho = weights.position, weights.velocity, weights.rho(tissue)
         self.rho = rho
         self.obj_scale = c = 1.0 / rho
-        self.S = S = np.array([tissue.max_position, tissue.max_velocity])
-        f = casadi_dynamics(tissue)
+        n_prm = record.packed().size
+        self.n_model = n_prm + 2
+        self._bind_values(tissue, model)
 
         # ---- one interval, symbolic in SX; mapped over the K intervals below ----
         self.nu = nu = d if options.control == "collocation" else 1  # control values per interval
-        zk = ca.SX.sym("zk", 2)  # scaled state at the interval start
-        zc = ca.SX.sym("zc", 2, d)  # scaled states at the collocation points
+        zk = ca.SX.sym("zk", nx)  # scaled state at the interval start
+        zc = ca.SX.sym("zc", nx, d)  # scaled states at the collocation points
         uk = ca.SX.sym("uk", nu)  # control values of the interval [N]: one per point, or one held
-        zn = ca.SX.sym("zn", 2)  # scaled state at the next mesh point
-        rk = ca.SX.sym("rk", NREF, d)  # (x1r, x2r, u_r, u_ff) at the collocation points
-        Sv = ca.DM(S)
+        zn = ca.SX.sym("zn", nx)  # scaled state at the next mesh point
+        rk = ca.SX.sym("rk", nref, d)  # (x1r, x2r, u_r, u_ff, z_r) at the collocation points
+        th = ca.SX.sym("theta", self.n_model)  # the model's values: packed(), m, d
+        Sv = ca.SX.sym("S", nx)  # the state scaling
+        prm, m_, d_ = th[:n_prm], th[n_prm], th[n_prm + 1]
+
+        def f(x, u):  # Eq. 1-3 with the model's force and internal rates (graspsim.tissues)
+            return casadi_rates(tm, n, x, u, prm, m_, d_)
+
+        Sinv = 1.0 / Sv  # once per interval (and 1/m once, by the CSE below)
         pts = [zk] + [zc[:, j] for j in range(d)]
         coll, cost = [], 0
         ff = options.feedforward
         for j in range(1, d + 1):
             zp = sum(C[r, j] * pts[r] for r in range(d + 1))  # h z'(t_j)
-            xr, ur, uff = rk[0:2, j - 1], rk[2, j - 1], rk[3, j - 1]
+            col = rk[:, j - 1]
+            xr = ca.vertcat(col[0:2], col[NREF:]) if n else col[0:2]
+            ur, uff = col[2], col[3]
             uj = uk[j - 1 if nu == d else 0]
             if ff:  # z = (x - x_r)/S, u = u_ff + delta; x_r' = f(x_r, u_ff) by Eq. 1
                 e = Sv * pts[j]
@@ -286,61 +348,72 @@ class CollocationProblem:
             else:  # z = x/S
                 e = Sv * pts[j] - xr
                 rhs = f(Sv * pts[j], uj)
-            coll.append(h * rhs / Sv - zp)
+            coll.append(h * rhs * Sinv - zp)
             cost += c * h * B[j] * stage_cost(e[0], e[1], uj - ur, q1, q2, rho)
         cont = sum(D[r] * pts[r] for r in range(d + 1)) - zn
-        interval = ca.Function(
-            "interval", [zk, zc, uk, zn, rk], [ca.horzcat(*coll), cont, cost]
-        )
+        # common subexpressions merged (1/m of each f call, the model's parameter products): with the
+        # model's values as symbols they are no longer folded into constants
+        outs = ca.cse([ca.horzcat(*coll), cont, cost])
+        interval = ca.Function("interval", [zk, zc, uk, zn, rk, th, Sv], outs)
         mapped = interval.map(K)
 
         # ---- decision variables, stage by stage: w = [z_0, u_0, zc_0, z_1, u_1, zc_1, ..., z_K] ----
-        # (the layout of a multi-stage OCP: state z_k (2), "controls" (u_k, zc_k) (nu + 2d); fatrop's
+        # (the layout of a multi-stage OCP: state z_k (nx), "controls" (u_k, zc_k) (nu + nx d); fatrop's
         # structure detection needs it, and it keeps the KKT matrix banded for every solver)
-        ns = 2 + nu + 2 * d  # variables per stage
-        Zs = [ca.SX.sym(f"z{k}", 2) for k in range(K + 1)]
+        ns = nx + nu + nx * d  # variables per stage
+        Zs = [ca.SX.sym(f"z{k}", nx) for k in range(K + 1)]
         Us = [ca.SX.sym(f"u{k}", nu) for k in range(K)]
-        ZCs = [ca.SX.sym(f"zc{k}", 2, d) for k in range(K)]
+        ZCs = [ca.SX.sym(f"zc{k}", nx, d) for k in range(K)]
         w = ca.vertcat(*[v for k in range(K) for v in (Zs[k], Us[k], ca.vec(ZCs[k]))], Zs[K])
         base = ns * np.arange(K)[:, None]
-        self._iZ = np.vstack([base + np.arange(2), ns * K + np.arange(2)[None, :]])  # (K+1, 2)
-        self._iU = base + 2 + np.arange(nu)  # (K, nu)
-        self._iZC = base + 2 + nu + np.arange(2 * d)  # (K, 2d): point-major (x1, x2) per point
+        self._iZ = np.vstack([base + np.arange(nx), ns * K + np.arange(nx)[None, :]])  # (K+1, nx)
+        self._iU = base + nx + np.arange(nu)  # (K, nu)
+        self._iZC = base + nx + nu + np.arange(nx * d)  # (K, nx d): point-major (x1, x2, z) per point
 
-        # ---- parameters: initial state, terminal target/reference, terminal weights, reference ----
-        P_x0 = ca.SX.sym("x0", 2)
+        # ---- parameters: initial state, terminal target/weights, reference ends, model, scaling, reference ----
+        P_x0 = ca.SX.sym("x0", nx)
         P_xf = ca.SX.sym("xf", 2)
         P_phi = ca.SX.sym("phi", 2)
-        P_xr0 = ca.SX.sym("xr0", 2)  # x_r(t0)
-        P_xrK = ca.SX.sym("xrK", 2)  # x_r(t0 + K h)
-        P_ref = ca.SX.sym("ref", NREF * d, K)
-        p = ca.vertcat(P_x0, P_xf, P_phi, P_xr0, P_xrK, ca.vec(P_ref))
+        P_xr0 = ca.SX.sym("xr0", nx)  # x_r(t0)
+        P_xrK = ca.SX.sym("xrK", nx)  # x_r(t0 + K h)
+        P_th = ca.SX.sym("theta", self.n_model)
+        P_S = ca.SX.sym("S", nx)
+        P_ref = ca.SX.sym("ref", nref * d, K)
+        p = ca.vertcat(P_x0, P_xf, P_phi, P_xr0, P_xrK, P_th, P_S, ca.vec(P_ref))
         off0, offK = (P_xr0, P_xrK) if ff else (0, 0)  # x = S z + offset at the ends
-        self.initial_state_parameters = slice(0, 2)
-        """Where x0 (m, m/s) sits in the NLP's parameter vector p."""
+        self.initial_state_parameters = slice(0, nx)
+        """Where x0 (m, m/s, z) sits in the NLP's parameter vector p."""
+        i_th = 4 + 3 * nx
+        self.model_parameters = slice(i_th, i_th + self.n_model)
+        """Where the model's values (``packed()``, m [kg], d [kg/s]) sit in p."""
+        self.scale_parameters = slice(i_th + self.n_model, i_th + self.n_model + nx)
+        """Where the state scaling S sits in p."""
 
         # ---- constraints, stage by stage: [cont_0, coll_0, init, cont_1, coll_1, ...] (+ terminal) ----
         # continuity is written z_{k+1} - sum_r D_r z_kr ("gap closing" x_{k+1} - F(x_k, u_k), fatrop's form)
         coll_all, cont_all, cost_all = mapped(
             ca.horzcat(*Zs[:K]), ca.horzcat(*ZCs), ca.horzcat(*Us), ca.horzcat(*Zs[1:]),
-            ca.horzcat(*[ca.reshape(P_ref[:, k], NREF, d) for k in range(K)]),
+            ca.horzcat(*[ca.reshape(P_ref[:, k], nref, d) for k in range(K)]), P_th, P_S,
         )
-        g_coll = ca.reshape(coll_all, 2 * d, K)  # column k: interval k's residuals, point-major
+        g_coll = ca.reshape(coll_all, nx * d, K)  # column k: interval k's residuals, point-major
         g = []
         for k in range(K):
             g += [-cont_all[:, k], g_coll[:, k]]
             if k == 0:
-                g.append(Zs[0] - (P_x0 - off0) / Sv)
-        gb = 2 + 2 * d  # constraints per stage (+ 2 initial-state rows in stage 0)
-        off = gb * np.arange(K)[:, None] + 2 * (np.arange(K)[:, None] > 0)
-        self._igk = off + np.arange(2)  # (K, 2) continuity rows
-        self._igc = off + 2 + np.arange(2 * d)  # (K, 2d) collocation rows
-        self._ig0 = np.arange(gb, gb + 2)  # initial-state rows
-        if options.terminal == "fixed":
-            g.append(Zs[K] - (P_xf - offK) / Sv)
+                g.append(Zs[0] - (P_x0 - off0) / P_S)
+        gb = nx + nx * d  # constraints per stage (+ nx initial-state rows in stage 0)
+        off = gb * np.arange(K)[:, None] + nx * (np.arange(K)[:, None] > 0)
+        self._igk = off + np.arange(nx)  # (K, nx) continuity rows
+        self._igc = off + nx + np.arange(nx * d)  # (K, nx d) collocation rows
+        self._ig0 = np.arange(gb, gb + nx)  # initial-state rows
+        offK2 = offK[0:2] if ff else 0
+        if options.terminal == "fixed":  # Eq. 18 on the jaw (x1, x2); the tissue's states are free
+            g.append(Zs[K][0:2] - (P_xf - offK2) / P_S[0:2])
 
         # ---- objective: J/rho by quadrature + Phi = phi1 (x1-x1f)^2 + phi2 (x2-x2f)^2 ----
-        eK = Sv * Zs[K] + offK - P_xf
+        # (x_r(t0 + T) - x_f) first: the two are often equal, and the gradient of a large phi then
+        # carries no cancellation (measured: the dual residual at the terminal state 2e-12, not 4e-10)
+        eK = P_S[0:2] * Zs[K][0:2] + (offK2 - P_xf)
         phi = P_phi[0] * eK[0] ** 2 + P_phi[1] * eK[1] ** 2
         obj = ca.sum2(cost_all) + c * phi
 
@@ -349,10 +422,46 @@ class CollocationProblem:
         self.nw = int(w.numel())
         self.nlp = nlp
         """The NLP as CasADi SX expressions, {x, p, f, g} (for methods built on it, e.g. RTI)."""
-        self.stage_structure = _stage_structure(K, d, nu, self.ng)
+        self.stage_structure = _stage_structure(K, d, nu, self.ng, nx)
         """Stage sizes of the multi-stage layout: N, nx (N+1), nu (N), ng (N+1) in fatrop's terms."""
-        self.solver = _nlpsol(nlp, options, K, d, nu, self.ng)
+        self.solver = _nlpsol(nlp, options, K, d, nu, self.ng, nx)
         self._local = threading.local()
+
+    # ------------------------------------------------------------------ the model's values
+    def _bind_values(self, tissue: TissueParams, model: TissueRecord | None) -> None:
+        record = model_record(tissue, model)
+        self.tissue = tissue
+        """The belief's :class:`~graspsim.params.TissueParams` (m, d, the scales; alpha, beta if exponential)."""
+        self.model = model
+        """The belief's tissue law (a :mod:`graspsim.tissues` record), or None: the exponential of ``tissue``."""
+        self.record = record
+        """The law the NLP's parameters hold: ``model``, or ``tissue``'s exponential."""
+        self.theta = np.concatenate([record.packed(), [tissue.mass, tissue.damping]]).astype(float)
+        """The model's entries of p: ``record.packed()``, m [kg], d [kg/s]."""
+        # scaled states: (x1 - x1r)/max_position, (x2 - x2r)/max_velocity and (z_i - z_ri)/peak_force
+        # (an internal state is a force memory in N, as qlv's; a model whose states are not forces
+        # still gets O(1) scaled values as long as they stay within ~the actuator's force range)
+        self.S = np.r_[tissue.max_position, tissue.max_velocity, np.full(self.n_internal, tissue.peak_force)]
+
+    def check_model(self) -> None:
+        """:func:`check_model` of the bound belief."""
+        check_model(self.tissue, self.model)
+
+    def bind(self, tissue: TissueParams, model: TissueRecord | None = None) -> "CollocationProblem":
+        """This built NLP for other model values (the same structure), no rebuild.
+
+        Returns a light copy sharing the solver; its :meth:`solve`, :meth:`reference_table` (u_ff,
+        z_r and u_r are the model's) and :meth:`solution` use the new values. A model of another
+        structure (name, number of internal states) is a ConfigError.
+        """
+        rec = model_record(tissue, model)
+        if (rec.model, rec.n_internal, rec.packed().size + 2) != (self.model_name, self.n_internal, self.n_model):
+            raise ConfigError("model", rec.model,
+                              f"allowed: a {self.model_name} model with {self.n_internal} internal states "
+                              "(the structure this problem was built for)")
+        out = copy.copy(self)
+        out._bind_values(tissue, model)
+        return out
 
     def _buffers(self) -> "_SolverIO":
         """This thread's zero-copy argument/result arrays bound to the solver (``Function.buffer``).
@@ -386,18 +495,35 @@ class CollocationProblem:
         """
         k = np.arange(n_mesh + 1)
         return ReferenceWindow(
-            _reference_at(reference, offset + (k[:-1, None] + self.tau[None, 1:]) * self.h),
-            _reference_at(reference, offset + k * self.h),
+            _reference_at(reference, offset + (k[:-1, None] + self.tau[None, 1:]) * self.h, self.model),
+            _reference_at(reference, offset + k * self.h, self.model),
         )
+
+    def state_at(self, sol: CollocationSolution, t: float) -> np.ndarray:
+        """The planned state (nx,) of ``sol`` at time ``t`` [s]: the collocation polynomial of its interval.
+
+        The state of an interval is the Lagrange polynomial through its start and its d collocation
+        points (the transcription's own representation); clipped to the horizon.
+        """
+        s = (float(t) - float(sol.t_mesh[0])) / self.h
+        k = int(min(max(np.floor(s), 0), self.K - 1))
+        tau = min(max(s - k, 0.0), 1.0)
+        ell = np.ones(self.d + 1)
+        for j in range(self.d + 1):
+            for r in range(self.d + 1):
+                if r != j:
+                    ell[j] *= (tau - self.tau[r]) / (self.tau[j] - self.tau[r])
+        pts = np.vstack([sol.x_mesh[k][None, :], sol.x_colloc[k]])  # (d+1, nx)
+        return ell @ pts
 
     def initial_guess(self, ref: ReferenceWindow) -> np.ndarray:
         """Scaled w from the reference itself: x = x_r and delta = 0 (the feedforward), or u = u_r."""
         w = np.zeros(self.nw)
         if self.options.feedforward:
             return w  # e = 0, delta = 0: the feedforward, a feasible point of the NLP
-        S = self.S
-        Z = ref.mesh[:, :2] / S  # (K+1, 2)
-        ZC = (ref.points[..., :2] / S).reshape(self.K, 2 * self.d)  # point-major (x1,x2) per point
+        S, cols = self.S, self._state_cols
+        Z = ref.mesh[:, cols] / S  # (K+1, nx)
+        ZC = (ref.points[..., cols] / S).reshape(self.K, self.nx * self.d)  # point-major (x1, x2, z) per point
         ur = ref.points[:, :, 2]
         U = ur if self.nu == self.d else ur.mean(axis=1, keepdims=True)
         w[self._iZ], w[self._iZC], w[self._iU] = Z, ZC, U
@@ -437,7 +563,9 @@ class CollocationProblem:
         """Solve from state ``x0`` at ``t0`` over the horizon ``ref`` of :meth:`reference_samples`.
 
         Args:
-            x_final: x_f of Eq. 18 (``terminal="fixed"``) and the target of Phi, in (m, m/s).
+            x0: the initial state (x1 [m], x2 [m/s], z_1..z_n) of the model (nx values).
+            x_final: x_f of Eq. 18 (``terminal="fixed"``) and the target of Phi, in (m, m/s): the
+                jaw's state (the tissue's internal states are free at the end).
             terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2 at the end.
             input_limit: |u| <= input_limit [N] at the collocation points (u = u_ff + delta), or None
                 for an unconstrained input (Sec. IV-C).
@@ -477,16 +605,20 @@ class CollocationProblem:
         start: dict | None = None,
     ) -> dict:
         """The NLP solver's inputs (p, lbx, ubx, lbg, ubg, x0, lam_x0, lam_g0) of :meth:`solve`'s problem."""
-        K, d = self.K, self.d
+        K, d, nref, cols = self.K, self.d, self.nref, self._state_cols
         pts, mesh = (np.asarray(a, dtype=float) for a in ref)
-        if pts.shape != (K, d, NREF) or mesh.shape != (K + 1, NREF):
-            raise ConfigError("ref", (pts.shape, mesh.shape), f"allowed: shapes {(K, d, NREF)}, {(K + 1, NREF)}")
+        if pts.shape != (K, d, nref) or mesh.shape != (K + 1, nref):
+            raise ConfigError("ref", (pts.shape, mesh.shape), f"allowed: shapes {(K, d, nref)}, {(K + 1, nref)}")
+        x0 = np.asarray(x0, float).ravel()
+        if x0.shape != (self.nx,):
+            raise ConfigError("x0", x0.tolist(), f"allowed: {self.nx} values (x1, x2"
+                              + (f", z_1..z_{self.n_internal})" if self.n_internal else ")"))
         ff = self.options.feedforward
-        # parameter layout: column k of P_ref is (x1r, x2r, ur, uff) per point, point-major
-        p_ref = pts.reshape(K, NREF * d)  # row k = column k
+        # parameter layout: column k of P_ref is (x1r, x2r, ur, uff, z_r) per point, point-major
+        p_ref = pts.reshape(K, nref * d)  # row k = column k
         uff = pts[:, :, 3] if ff else np.zeros((K, d))
-        p = np.concatenate([np.asarray(x0, float), np.asarray(x_final, float),
-                            np.asarray(terminal_weights, float), mesh[0, :2], mesh[K, :2], p_ref.ravel()])
+        p = np.concatenate([x0, np.asarray(x_final, float), np.asarray(terminal_weights, float),
+                            mesh[0, cols], mesh[K, cols], self.theta, self.S, p_ref.ravel()])
         lbx = -np.inf * np.ones(self.nw)
         ubx = np.inf * np.ones(self.nw)
         if input_limit is not None:
@@ -518,11 +650,11 @@ class CollocationProblem:
         x = np.asarray(x, float).ravel()
         lam_g = np.asarray(lam_g, float).ravel()
         lam_x = np.asarray(lam_x, float).ravel()
-        S = self.S
-        Z = x[self._iZ] * S + (mesh[:, :2] if ff else 0.0)
-        ZC = x[self._iZC].reshape(K, d, 2) * S + (pts[:, :, :2] if ff else 0.0)
+        S, cols, nx = self.S, self._state_cols, self.nx
+        Z = x[self._iZ] * S + (mesh[:, cols] if ff else 0.0)
+        ZC = x[self._iZC].reshape(K, d, nx) * S + (pts[:, :, cols] if ff else 0.0)
         U = x[self._iU]  # (K, nu)
-        mu = lam_g[self._igc].reshape(K, d, 2)
+        mu = lam_g[self._igc].reshape(K, d, nx)
         costate = mu / (S * self.obj_scale * self.B[1:, None])
         stats = {**stats, "objective_scaled": float(f)}
         return CollocationSolution(
@@ -543,15 +675,15 @@ class CollocationProblem:
         )
 
 
-def _stage_structure(K: int, d: int, nu: int, ng: int) -> dict:
-    """Stage sizes of :class:`CollocationProblem`'s layout: state z_k (2), "control" (u_k, zc_k) (nu + 2d),
+def _stage_structure(K: int, d: int, nu: int, ng: int, nx: int = 2) -> dict:
+    """Stage sizes of :class:`CollocationProblem`'s layout: state z_k (nx), "control" (u_k, zc_k) (nu + nx d),
     path rows coll_k (+ the initial state in stage 0, + the terminal rows in stage K)."""
-    ng_end = ng - (K * (2 + 2 * d) + 2)
-    return {"N": K, "nx": [2] * (K + 1), "nu": [nu + 2 * d] * K + [0],
-            "ng": [2 * d + 2] + [2 * d] * (K - 1) + [ng_end]}
+    ng_end = ng - (K * (nx + nx * d) + nx)
+    return {"N": K, "nx": [nx] * (K + 1), "nu": [nu + nx * d] * K + [0],
+            "ng": [nx * d + nx] + [nx * d] * (K - 1) + [ng_end]}
 
 
-def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, ng: int):
+def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, ng: int, nx: int = 2):
     """The CasADi solver of ``nlp`` for ``options.solver`` (stage layout of :class:`CollocationProblem`)."""
     tol, max_iter = options.tol, options.max_iter
     if options.solver == "ipopt":
@@ -565,7 +697,7 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, n
         fatrop = {"print_level": 0, "tolerance": tol, "max_iter": max_iter}
         if options.warm_start:
             fatrop.update({"mu_init": 1e-6})
-        opts = {"structure_detection": "manual", **_stage_structure(K, d, nu, ng), "equality": [True] * ng,
+        opts = {"structure_detection": "manual", **_stage_structure(K, d, nu, ng, nx), "equality": [True] * ng,
                 "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False}
         return ca.nlpsol("colloc", "fatrop", nlp, opts)
     opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter,
@@ -612,11 +744,23 @@ def _shift_rows(a: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([a[n:], np.repeat(a[-1:], n, axis=0)], axis=0)
 
 
-def _reference_at(reference: Reference, t: np.ndarray) -> np.ndarray:
-    """(..., 4): x1r, x2r, u_r, u_ff at times ``t`` [s], held at their t_final value beyond it."""
-    tc = np.minimum(t, reference.spec.t_final)
-    x1r, x2r, _ = reference.evaluate(tc)
-    return np.stack([x1r, x2r, reference.steady_input(tc), feedforward_force(reference, tc)], axis=-1)
+def _reference_at(reference: Reference, t: np.ndarray, model: TissueRecord | None = None) -> np.ndarray:
+    """(..., NREF + n): x1r, x2r, u_r, u_ff, z_r1..z_rn at times ``t`` [s].
+
+    The exponential law (``model`` None or exponential): held at the t_final values beyond it (the
+    reference rests at 0 there; as before, bit for bit). Any other model: u_ff and z_r of
+    :func:`graspsim.controllers.feedforward.feedforward` (Eq. 1 with the model's force, z_r its
+    internal states driven along x_r from rest), beyond t_final too (the reference rests at 0,
+    the internal states keep relaxing). u_r is Eq. 5 of the belief's alpha, beta
+    (``reference.steady_input``), the u_r of the evaluated J when the belief is the truth.
+    """
+    if model is None or model.model == tissues.DEFAULT:
+        tc = np.minimum(t, reference.spec.t_final)
+        x1r, x2r, _ = reference.evaluate(tc)
+        return np.stack([x1r, x2r, reference.steady_input(tc), feedforward_force(reference, tc)], axis=-1)
+    x1r, x2r, _ = reference.evaluate(t)
+    ff = feedforward(reference, t, model)
+    return np.concatenate([np.stack([x1r, x2r, reference.steady_input(t), ff.u], axis=-1), ff.z], axis=-1)
 
 
 def sample_matrix(options: TranscriptionOptions, per: int) -> np.ndarray:
@@ -648,25 +792,94 @@ def sample_plan(options: TranscriptionOptions, control: np.ndarray, per: int) ->
     return (np.asarray(control, float) @ sample_matrix(options, per).T).ravel()
 
 
-def feedforward_samples(options: TranscriptionOptions, reference: Reference, n: int, sample_period: float) -> np.ndarray:
+def feedforward_samples(options: TranscriptionOptions, reference: Reference, n: int, sample_period: float,
+                        model: TissueRecord | None = None) -> np.ndarray:
     """(n,) u_ff of Eq. 1 at the sample midpoints (the feedforward controller's table; held at its
-    t_final value beyond it), or zeros without ``feedforward``: the plan is this plus :func:`sample_plan`."""
+    t_final value beyond it), or zeros without ``feedforward``: the plan is this plus :func:`sample_plan`.
+
+    ``model``: the belief's tissue law (``Scenario.model_tissue``; None: the exponential of the
+    reference's belief), whose force Eq. 1 takes.
+    """
     if not options.feedforward:
         return np.zeros(n)
-    return feedforward_force(reference, np.minimum(sample_times(n, sample_period), reference.spec.t_final))
+    return feedforward_force(reference, np.minimum(sample_times(n, sample_period), reference.spec.t_final), model)
+
+
+def model_record(tissue: TissueParams, model: TissueRecord | None = None) -> TissueRecord:
+    """The belief's tissue law: ``model``, or the exponential law of ``tissue`` (Eq. 1)."""
+    if model is None:
+        return ExponentialParams.from_tissue(tissue)
+    if not isinstance(model, TissueRecord):
+        raise ConfigError("model", model, "allowed: a graspsim.tissues record or None")
+    return model
+
+
+@functools.lru_cache(maxsize=16)
+def _curvature(name: str, n_internal: int, n_prm: int) -> ca.Function:
+    """d^2 x'/dx^2 of a model as a CasADi Function of (x, u, packed values, m, d)."""
+    model = tissues.get(name)
+    x, u = ca.SX.sym("x", 2 + n_internal), ca.SX.sym("u")
+    prm, m, d = ca.SX.sym("prm", n_prm), ca.SX.sym("m"), ca.SX.sym("d")
+    rates = casadi_rates(model, n_internal, x, u, prm, m, d)
+    return ca.Function("curvature", [x, u, prm, m, d], [ca.jacobian(ca.jacobian(rates, x), x)])
+
+
+def check_model(tissue: TissueParams, model: TissueRecord | None = None) -> None:
+    """ConfigError if the belief's second derivatives are not finite at rest (p = v = 0, z = 0).
+
+    OLOPT's and MPC's solvers take the exact Hessian of the Lagrangian, and every plan passes
+    through the rest state (the reference starts and ends there). ``hunt-crossley`` with n < 2
+    fails this: max(p, 0)^n has the curvature n (n - 1) p^(n - 2), infinite at contact (the
+    solver would stop on Invalid_Number_Detected).
+    """
+    rec = model_record(tissue, model)
+    fn = _curvature(rec.model, rec.n_internal, rec.packed().size)
+    H = np.asarray(fn(rec.rest_state(), 0.0, rec.packed(), tissue.mass, tissue.damping), dtype=float)
+    if not np.all(np.isfinite(H)):
+        raise ConfigError(f"model.tissue.{rec.model}", rec.to_dict(),
+                          "allowed: a model twice differentiable at rest for OLOPT and MPC (their "
+                          "solvers take exact second derivatives; hunt-crossley needs n >= 2)")
+
+
+def structure_key(tissue: TissueParams, weights: CostWeights, n_intervals: int,
+                  options: TranscriptionOptions, model: TissueRecord | None = None) -> tuple:
+    """What a built :class:`CollocationProblem` depends on: the model's name, n_internal and
+    parameter count, K, the options and the weights (rho resolved on ``tissue``, Eq. 25), not the
+    model's values (they are NLP parameters)."""
+    rec = model_record(tissue, model)
+    return (rec.model, rec.n_internal, rec.packed().size, int(n_intervals), options,
+            replace(weights, control=weights.rho(tissue)))
 
 
 _PROBLEMS: dict = {}
+"""Built problems by :func:`structure_key`."""
+_BOUND: dict = {}
+"""Their views bound to model values, by (structure, tissue, model): one object per belief, so that
+caches keyed by the problem (:func:`graspsim.controllers.rti.rti_solver`) see the same one."""
+_BOUND_MAX = 256
 
 
 def problem(
-    tissue: TissueParams, weights: CostWeights, n_intervals: int, options: TranscriptionOptions
+    tissue: TissueParams, weights: CostWeights, n_intervals: int, options: TranscriptionOptions,
+    model: TissueRecord | None = None,
 ) -> CollocationProblem:
-    """A built :class:`CollocationProblem`, cached by its structure (build once, solve many times)."""
-    key = (tissue, weights, int(n_intervals), options)
-    if key not in _PROBLEMS:
-        _PROBLEMS[key] = CollocationProblem(tissue, weights, int(n_intervals), options)
-    return _PROBLEMS[key]
+    """A :class:`CollocationProblem` for the belief (``tissue``, ``model``): the NLP is built once per
+    structure (:func:`structure_key`) and bound to these values (:meth:`CollocationProblem.bind`)."""
+    key = structure_key(tissue, weights, n_intervals, options, model)
+    vkey = (key, tissue, model)
+    bound = _BOUND.get(vkey)
+    if bound is not None:
+        return bound
+    core = _PROBLEMS.get(key)
+    if core is None:
+        core = _PROBLEMS[key] = CollocationProblem(tissue, weights, int(n_intervals), options, model=model)
+        bound = core
+    else:
+        bound = core if (core.tissue, core.model) == (tissue, model) else core.bind(tissue, model)
+    if len(_BOUND) >= _BOUND_MAX:  # an adaptive controller binds many beliefs: forget the oldest
+        _BOUND.pop(next(iter(_BOUND)))
+    _BOUND[vkey] = bound
+    return bound
 
 
 def samples_per_interval(control_interval: float, sample_period: float) -> int:

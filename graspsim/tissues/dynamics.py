@@ -83,6 +83,26 @@ def dynamics(x, u, tissue: TissueRecord, *, mass: float, damping: float) -> np.n
 # ----------------------------------------------------------------------------- CasADi
 
 
+def casadi_rates(model, n_internal: int, x, u, prm, mass, damping):
+    """x' of the n-state plant as a CasADi expression of the model's own scalar functions.
+
+    Every argument but ``model`` (a :class:`~graspsim.tissues.base.TissueModel`) and
+    ``n_internal`` may be a symbol: ``x`` (nx,) and ``prm`` (the packed parameter vector) are
+    indexed, so a problem can take the tissue's parameters, the mass and the damping as
+    parameters (``graspsim.controllers.transcription``) or as numbers (:func:`casadi_dynamics`).
+    """
+    import casadi as ca
+
+    p, v, z = x[0], x[1], [x[2 + i] for i in range(n_internal)]
+    with warnings.catch_warnings():
+        # np.exp on a symbol follows CasADi's "legacy" rule: casadi.exp of the symbol (as tissue.py)
+        warnings.simplefilter("ignore", FutureWarning)
+        f = model.force(p, v, z, prm)
+        rows = [v, jaw_acceleration(v, u, f, mass, damping)]
+        rows += [model.internal_rate(i, p, v, z, prm) for i in range(n_internal)]
+    return ca.vertcat(*rows)
+
+
 def casadi_dynamics(tissue: TissueRecord, *, mass: float, damping: float):
     """The same x' as a CasADi ``Function('f', [x(nx), u(1)], [xdot(nx)])`` of the model's own functions."""
     import casadi as ca
@@ -90,14 +110,8 @@ def casadi_dynamics(tissue: TissueRecord, *, mass: float, damping: float):
     model, prm, nx = model_of(tissue), tissue.packed(), n_states(tissue)
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u")
-    p, v, z = x[0], x[1], [x[2 + i] for i in range(nx - 2)]
-    with warnings.catch_warnings():
-        # np.exp on a symbol follows CasADi's "legacy" rule: casadi.exp of the symbol (as tissue.py)
-        warnings.simplefilter("ignore", FutureWarning)
-        f = model.force(p, v, z, prm)
-        rows = [v, jaw_acceleration(v, u, f, mass, damping)]
-        rows += [model.internal_rate(i, p, v, z, prm) for i in range(tissue.n_internal)]
-    return ca.Function("f", [x, u], [ca.vertcat(*rows)], ["x", "u"], ["xdot"])
+    xdot = casadi_rates(model, tissue.n_internal, x, u, prm, mass, damping)
+    return ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
 
 
 def casadi_force(tissue: TissueRecord):
