@@ -331,7 +331,7 @@ class CollocationProblem:
         def f(x, u):  # Eq. 1-3 with the model's force and internal rates (graspsim.tissues)
             return casadi_rates(tm, n, x, u, prm, m_, d_)
 
-        Sinv = 1.0 / Sv  # once per interval (and 1/m once, by the CSE below)
+        hSinv = h / Sv  # h S^-1, once per interval (and 1/m once, by the CSE below)
         pts = [zk] + [zc[:, j] for j in range(d)]
         coll, cost = [], 0
         ff = options.feedforward
@@ -348,7 +348,7 @@ class CollocationProblem:
             else:  # z = x/S
                 e = Sv * pts[j] - xr
                 rhs = f(Sv * pts[j], uj)
-            coll.append(h * rhs * Sinv - zp)
+            coll.append(rhs * hSinv - zp)
             cost += c * h * B[j] * stage_cost(e[0], e[1], uj - ur, q1, q2, rho)
         cont = sum(D[r] * pts[r] for r in range(d + 1)) - zn
         # common subexpressions merged (1/m of each f call, the model's parameter products): with the
@@ -692,7 +692,9 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, n
         if options.warm_start:
             ipopt.update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
                           "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6})
-        return ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+        # calc_lam_p off (as fatrop's): nothing reads the parameters' multipliers, and their gradient
+        # is NaN where a model's force is not differentiable in its values (0^n ln 0 at contact)
+        return ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "calc_lam_p": False})
     if options.solver == "fatrop":
         fatrop = {"print_level": 0, "tolerance": tol, "max_iter": max_iter}
         if options.warm_start:
@@ -700,7 +702,7 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, n
         opts = {"structure_detection": "manual", **_stage_structure(K, d, nu, ng, nx), "equality": [True] * ng,
                 "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False}
         return ca.nlpsol("colloc", "fatrop", nlp, opts)
-    opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter,
+    opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter, "calc_lam_p": False,
             "tol_pr": tol, "tol_du": tol, "print_header": False, "print_iteration": False,
             "print_status": False, "print_time": False,
             "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
