@@ -53,11 +53,16 @@ with the EKF MPC's costs fall within 0.44-1.02x of the paper's and its ranking
 against the other controllers matches the paper's in all four conditions:
 
 * ``"measurement"``: the measured (position, velocity) y_k (needs the
-  ``position_velocity`` measurement convention);
+  ``position_velocity`` measurement convention); a belief with internal states takes them
+  from the previous plan's prediction at the re-plan time (the first plan: at rest);
 * ``"ekf"``: the extended Kalman filter of :mod:`graspsim.controllers.estimators` on the
   position alone; it runs at every sample in both loops through the law
-  :data:`controllers.laws.TABLE_EKF`, and at a re-plan sample the plan starts from
-  its corrected estimate x_hat_{k|k}.
+  :data:`controllers.laws.TABLE_EKF` (the n-state filter, ``TABLE_EKF_TISSUE``, for a
+  belief other than the exponential), and at a re-plan sample the plan starts from
+  its corrected estimate x_hat_{k|k} = (x1, x2, z_1..z_n).
+
+Any believed tissue model (``Scenario.model_tissue``): the plans are on its n-state model
+(:mod:`graspsim.controllers.transcription`), the feedforward u_ff that of Eq. 1 with its force.
 
 (The true state is not offered: the runner does not pass it to controllers.)
 

@@ -16,6 +16,11 @@ more than the feedforward: the held force's own error falls as h^2 (7.91e-7, 6.3
 excess at 10 ms), and it reached 17x the feedforward's J on other tissues and ramps (315x on
 a lightly damped one, whose resonance the held steps ring).
 
+Any believed tissue model (``Scenario.model_tissue``): the plan is on its n-state model,
+from rest (x1 = x2 = 0 and the internal states relaxed) to the jaw at rest at t_f (the
+internal states free), on top of the model's own feedforward (z_r and u_ff of
+:func:`graspsim.controllers.feedforward.feedforward`).
+
 Solutions are cached by their inputs (in memory, and optionally as ``.npz`` files in
 ``cache_dir``), so a sweep never solves the same problem twice.
 

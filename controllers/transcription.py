@@ -838,7 +838,7 @@ def check_model(tissue: TissueParams, model: TissueRecord | None = None) -> None
     fn = _curvature(rec.model, rec.n_internal, rec.packed().size)
     H = np.asarray(fn(rec.rest_state(), 0.0, rec.packed(), tissue.mass, tissue.damping), dtype=float)
     if not np.all(np.isfinite(H)):
-        raise ConfigError(f"model.tissue.{rec.model}", rec.to_dict(),
+        raise ConfigError("--model-tissue", rec.model,
                           "allowed: a model twice differentiable at rest for OLOPT and MPC (their "
                           "solvers take exact second derivatives; hunt-crossley needs n >= 2)")
 

@@ -85,9 +85,11 @@ def test_cli_model_tissue_flags_and_toml(tmp_path):
     (["--model-tissue", "qlv", "--model-param", "alpha=3"], "alpha and beta are --model-alpha"),
     (["--model-param", "k=3"], "allowed: a parameter of exponential: none"),
     (["--model-tissue", "kelvin-voigt", "--model-param", "k=x"], "--model-param: got 'k=x'"),
-    (["--model-tissue", "qlv", "--controller", "olopt"], "--model-tissue: got 'qlv'; allowed: exponential for olopt"),
-    (["--model-tissue", "qlv", "--controller", "mpc"], "--model-tissue: got 'qlv'; allowed: exponential for mpc"),
-    (["--model-tissue", "qlv", "--controller", "mpc_rti"], "allowed: exponential for mpc_rti"),
+    # OLOPT and MPC plan on any model whose second derivatives are finite at rest (transcription)
+    (["--model-tissue", "hunt-crossley", "--controller", "olopt"],
+     "--model-tissue: got 'hunt-crossley'; allowed: a model twice differentiable at rest"),
+    (["--model-tissue", "hunt-crossley", "--controller", "mpc"], "hunt-crossley needs n >= 2"),
+    (["--model-tissue", "hunt-crossley", "--controller", "mpc_rti"], "hunt-crossley needs n >= 2"),
     (["--model-tissue", "qlv", "--controller", "fldb-adaptive"], "allowed: exponential for fldb-adaptive"),
 ])
 def test_bad_belief_input_is_one_line_and_exit_2(argv, needle, tmp_path, capsys):

@@ -170,16 +170,30 @@ def test_open_loop_plan_on_a_qlv_belief_tracks_the_qlv_plant():
     assert np.abs(r2.x[k, 0] - c2.solution["x_mesh"][:, 0]).max() > 1e-2
 
 
-def test_mpc_on_a_qlv_belief_from_the_measurement():
-    """MPC on the qlv model re-planning every 0.25 s from the measured (x1, x2) and its own
-    predicted internal states (noise-free, model = truth): no worse than the feedforward, which is a
-    feasible plan of every re-plan (measured 1.403e-4 against 1.734e-4)."""
+@pytest.mark.parametrize("estimator", ["ekf", "measurement"])
+def test_mpc_on_a_qlv_belief_never_loses_to_the_feedforward(estimator):
+    """MPC on the qlv model re-planning every 0.25 s (noise-free, model = truth), from the n-state
+    EKF's estimate of (x1, x2, z) or from the measured (x1, x2) and its own predicted internal
+    states: no worse than the feedforward, a feasible plan of every re-plan (measured 1.403e-4
+    with either, against 1.734e-4). No tolerance."""
     sc = _scenario(tissues.make("qlv"))
     J_ff = run(make("feedforward"), sc).cost.total
-    c = make("mpc", estimator="measurement", applied_horizon=0.25)
+    c = make("mpc", estimator=estimator, applied_horizon=0.25)
     r = run(c, sc)
     assert c.info()["n_solves"] == 12 and all(len(s["x0"]) == 4 for s in c.solves)
     assert r.cost.total <= J_ff
+
+
+def test_mpc_on_a_qlv_belief_plain_and_compiled_paths_equal():
+    """The n-state EKF law (TABLE_EKF_TISSUE) in both loops, re-planning from its estimate under
+    noise: the same numbers, to tests/test_mpc.py's bounds (the two RK4s round differently)."""
+    sc = _scenario(tissues.make("qlv")).with_noise(1.0, 2.0, seed=5)
+    a = run(make("mpc", applied_horizon=0.5), sc, fast=True)
+    b = run(make("mpc", applied_horizon=0.5), sc, fast=False)
+    assert a.controller_info["n_solves"] == b.controller_info["n_solves"] == 6
+    np.testing.assert_allclose(a.u_cmd, b.u_cmd, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-10)
+    assert abs(a.cost.total - b.cost.total) <= 1e-8 * a.cost.total
 
 
 def test_rti_on_the_n_state_problem():
