@@ -272,6 +272,8 @@ class MPC(Controller):
             problem(scenario.belief, scenario.task_weights, self.n_intervals, self._cold, model)
             if self.transcription.warm_start else self._problem
         )
+        self._model_problem = self._problem  # the belief's own problem (a subclass may plan on another)
+        self._nx = self._problem.nx  # the plan's initial state: (x1, x2, z_1..z_n)
         self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback,
                                 qp_solver=self.rti_qp_solver)
                      if self.mode == "rti" else None)
@@ -300,7 +302,7 @@ class MPC(Controller):
             self._params = np.zeros(1)
             self._state = np.zeros(1)
 
-    def _estimate(self, y, ref: ReferenceWindow) -> np.ndarray:
+    def _estimate(self, y) -> np.ndarray:
         """The plan's initial state (x1, x2, z_1..z_n) at this sample.
 
         ``"ekf"``: the filter's corrected estimate; ``"measurement"``: the measured (x1, x2), and a
@@ -311,11 +313,11 @@ class MPC(Controller):
         if self.estimator == "ekf":
             s = self._state.copy()  # the law applies this very correction at this sample
             self._correct(self._params, s, float(y[0]))
-            return s[:self._problem.nx]  # (x1, x2, z): the n-state filter's estimate of the model's state
+            return s[:self._nx]  # (x1, x2, z): the n-state filter's estimate of the model's state
         x = np.array([y[0], y[1]], dtype=float)
-        pr = self._problem
+        pr = self._model_problem
         if pr.n_internal:
-            z = (ref.mesh[0, pr._state_cols[2:]] if self._prev_solution is None
+            z = (self._plan_ref.mesh[0, pr._state_cols[2:]] if self._prev_solution is None
                  else pr.state_at(self._prev_solution, self._t)[2:])
             x = np.concatenate([x, z])
         return x
@@ -324,8 +326,8 @@ class MPC(Controller):
         """Solve at sample k and write the applied part of the plan into table rows k.. ."""
         pr = self._problem if self._prev is not None else self._problem_cold
         ref = self._ref_window(k)
-        self._t = t
-        x0 = self._estimate(y, ref)
+        self._t, self._plan_ref = t, ref  # the re-plan's time and reference window (for _estimate)
+        x0 = self._estimate(y)
         start = None
         if self._prev is not None and self.warm_start != "none":
             # re-plans inside an interval (t_a < h) start from the previous solution as it is
