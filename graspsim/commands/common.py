@@ -242,27 +242,8 @@ def plant_tissue_from(args: argparse.Namespace, jaw: TissueParams):
             table = dict(plant.get("tissue", {}))
             name = table.pop("model", None)
             params, where = table, f"--config [{PLANT_TABLE}.tissue]"
-    if getattr(args, "plant_tissue", None) is not None:
-        if name is not None and args.plant_tissue != name:
-            params, where = {}, "--tissue-param"  # another model than the file's: its parameters do not apply
-        name = args.plant_tissue
-    for item in getattr(args, "plant_tissue_params", None) or []:
-        key, eq, text = item.partition("=")
-        if not eq or not key.strip():
-            raise ConfigError("--tissue-param", item, "allowed: KEY=VALUE, e.g. tau=0.5,5")
-        params[key.strip()] = _tissue_value(item, text)
-        where = "--tissue-param"
-    if name is None and not params:
-        return None
-    model = tissue_models.get(tissue_models.DEFAULT if name is None else name)
-    allowed = [k for k in model.parameter_names() if k not in ("alpha", "beta")]
-    for key in params:
-        if key in ("alpha", "beta") and key in model.parameter_names():
-            raise ConfigError(where, key, f"allowed: {', '.join(allowed) or 'none'} (alpha and beta are --alpha, --beta)")
-        if key not in model.parameter_names():
-            raise ConfigError(where, key, f"allowed: a parameter of {model.name}: {', '.join(allowed) or 'none'}")
-    shared = {k: getattr(jaw, k) for k in ("alpha", "beta") if k in model.parameter_names()}
-    return model.make(**shared, **params)
+    return _tissue_record(args, jaw, name, params, where, dest="plant_tissue", flag="--tissue-param",
+                          jaw_flags="--alpha, --beta", check_name=lambda n: n)
 
 
 def model_tissue_from(args: argparse.Namespace, belief: TissueParams, name: str | None = None,
@@ -272,32 +253,43 @@ def model_tissue_from(args: argparse.Namespace, belief: TissueParams, name: str 
     Mirrors :func:`plant_tissue_from`: alpha and beta of a model that has them are the belief's
     (``--model-alpha``, ``--model-beta``, else the plant's), so giving them as parameters is refused.
     """
-    params = dict(params or {})
-    if getattr(args, "model_tissue", None) is not None:
-        if name is not None and args.model_tissue != name:
-            params, where = {}, "--model-param"  # another law than the file's: its parameters do not apply
-        name = args.model_tissue
-    for item in getattr(args, "model_tissue_params", None) or []:
+    try:
+        return _tissue_record(args, belief, name, dict(params or {}), where, dest="model_tissue",
+                              flag="--model-param", jaw_flags="--model-alpha, --model-beta",
+                              check_name=check_model_tissue)
+    except ConfigError as exc:  # name the belief's parameter, not the plant's
+        if not exc.field.startswith("tissue."):
+            raise
+        raise ConfigError(exc.field.replace("tissue.", "model.tissue.", 1), exc.value, exc.allowed) from None
+
+
+def _tissue_record(args: argparse.Namespace, jaw: TissueParams, name: str | None, params: dict, where: str, *,
+                   dest: str, flag: str, jaw_flags: str, check_name):
+    """The record of model ``args.<dest>`` (over the file's ``name``) with ``args.<dest>_params`` (``flag``
+    KEY=VALUE) over the file's ``params``; alpha and beta of a model that has them are ``jaw``'s (set by
+    ``jaw_flags``), so giving them as parameters is refused. None when neither a model nor a parameter is given."""
+    given = getattr(args, dest, None)
+    if given is not None:
+        if name is not None and given != name:
+            params, where = {}, flag  # another model than the file's: its parameters do not apply
+        name = given
+    for item in getattr(args, f"{dest}_params", None) or []:
         key, eq, text = item.partition("=")
         if not eq or not key.strip():
-            raise ConfigError("--model-param", item, "allowed: KEY=VALUE, e.g. tau=0.5,5")
-        params[key.strip()] = _tissue_value(item, text, "--model-param")
-        where = "--model-param"
+            raise ConfigError(flag, item, "allowed: KEY=VALUE, e.g. tau=0.5,5")
+        params[key.strip()] = _tissue_value(item, text, flag)
+        where = flag
     if name is None and not params:
         return None
-    model = tissue_models.get(tissue_models.DEFAULT if name is None else check_model_tissue(name))
+    model = tissue_models.get(tissue_models.DEFAULT if name is None else check_name(name))
     allowed = [k for k in model.parameter_names() if k not in ("alpha", "beta")]
     for key in params:
         if key in ("alpha", "beta") and key in model.parameter_names():
-            raise ConfigError(where, key, f"allowed: {', '.join(allowed) or 'none'} "
-                              "(alpha and beta are --model-alpha, --model-beta)")
+            raise ConfigError(where, key, f"allowed: {', '.join(allowed) or 'none'} (alpha and beta are {jaw_flags})")
         if key not in model.parameter_names():
             raise ConfigError(where, key, f"allowed: a parameter of {model.name}: {', '.join(allowed) or 'none'}")
-    shared = {k: getattr(belief, k) for k in ("alpha", "beta") if k in model.parameter_names()}
-    try:
-        return model.make(**shared, **params)
-    except ConfigError as exc:  # name the belief's parameter, not the plant's
-        raise ConfigError(exc.field.replace("tissue.", "model.tissue.", 1), exc.value, exc.allowed) from None
+    shared = {k: getattr(jaw, k) for k in ("alpha", "beta") if k in model.parameter_names()}
+    return model.make(**shared, **params)
 
 
 CONTROLLER_TABLE = "controller"

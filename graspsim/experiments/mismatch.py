@@ -67,35 +67,10 @@ FORMS = {"alpha_beta": AXES, "qlv": QLV_AXES}
 """The two forms of the map and their axes."""
 
 
-def parse_scales(text: str, field: str) -> tuple[float, ...]:
-    """Scales (true over model, > 0): ``LO:HI:N`` log-spaced inclusive (0.33:3:9), ``a,b,c`` or one number."""
+def _parse_grid(text: str, field: str, *, spacing: str, valid, allowed: str, what: str) -> tuple[float, ...]:
+    """``LO:HI:N`` (inclusive, ``spacing`` "log" or "linear"), ``a,b,c`` or one number; each value must
+    pass ``valid`` (an array predicate), the values distinct; else ConfigError naming ``field``."""
     text = str(text).strip()
-    allowed = "allowed: LO:HI:N with 0 < LO <= HI and N >= 1 (log-spaced, e.g. 0.33:3:9), a comma list, or one number > 0"
-    try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if not (math.isfinite(lo) and math.isfinite(hi)) or lo <= 0 or hi < lo or n < 1 or (n == 1 and lo != hi):
-                raise ValueError
-            values = np.geomspace(lo, hi, n) if n > 1 else np.array([lo])
-        else:
-            values = np.array([float(p) for p in text.split(",") if p.strip()])
-    except ValueError:
-        raise ConfigError(field, text, allowed) from None
-    if values.size == 0 or not np.all(np.isfinite(values)) or np.any(values <= 0):
-        raise ConfigError(field, text, allowed)
-    out = tuple(dict.fromkeys(float(f"{v:.9g}") for v in values))
-    if len(out) != values.size:
-        raise ConfigError(field, text, "allowed: distinct scales")
-    return out
-
-
-def parse_fractions(text: str, field: str) -> tuple[float, ...]:
-    """Relaxation fractions R in [0, 1): ``LO:HI:N`` linearly spaced inclusive (0:0.8:7), ``a,b,c`` or one number."""
-    text = str(text).strip()
-    allowed = "allowed: LO:HI:N with 0 <= LO <= HI < 1 and N >= 1 (linear, e.g. 0:0.8:7), a comma list, or one number in [0, 1)"
     try:
         if ":" in text:
             parts = text.split(":")
@@ -104,17 +79,38 @@ def parse_fractions(text: str, field: str) -> tuple[float, ...]:
             lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
             if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo or n < 1 or (n == 1 and lo != hi):
                 raise ValueError
-            values = np.linspace(lo, hi, n)
+            if n == 1:
+                values = np.array([lo])
+            elif spacing == "log":
+                if lo <= 0:
+                    raise ValueError
+                values = np.geomspace(lo, hi, n)
+            else:
+                values = np.linspace(lo, hi, n)
         else:
             values = np.array([float(p) for p in text.split(",") if p.strip()])
     except ValueError:
         raise ConfigError(field, text, allowed) from None
-    if values.size == 0 or not np.all(np.isfinite(values)) or np.any(values < 0) or np.any(values >= 1):
+    if values.size == 0 or not np.all(np.isfinite(values)) or not np.all(valid(values)):
         raise ConfigError(field, text, allowed)
     out = tuple(dict.fromkeys(float(f"{v:.9g}") for v in values))
     if len(out) != values.size:
-        raise ConfigError(field, text, "allowed: distinct fractions")
+        raise ConfigError(field, text, f"allowed: distinct {what}")
     return out
+
+
+def parse_scales(text: str, field: str) -> tuple[float, ...]:
+    """Scales (true over model, > 0): ``LO:HI:N`` log-spaced inclusive (0.33:3:9), ``a,b,c`` or one number."""
+    return _parse_grid(text, field, spacing="log", valid=lambda v: v > 0, what="scales",
+                       allowed="allowed: LO:HI:N with 0 < LO <= HI and N >= 1 (log-spaced, e.g. 0.33:3:9), "
+                               "a comma list, or one number > 0")
+
+
+def parse_fractions(text: str, field: str) -> tuple[float, ...]:
+    """Relaxation fractions R in [0, 1): ``LO:HI:N`` linearly spaced inclusive (0:0.8:7), ``a,b,c`` or one number."""
+    return _parse_grid(text, field, spacing="linear", valid=lambda v: (v >= 0) & (v < 1), what="fractions",
+                       allowed="allowed: LO:HI:N with 0 <= LO <= HI < 1 and N >= 1 (linear, e.g. 0:0.8:7), "
+                               "a comma list, or one number in [0, 1)")
 
 
 def cells_of(alpha_scales: Sequence[float], beta_scales: Sequence[float]) -> tuple[tuple[float, float], ...]:
