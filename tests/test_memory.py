@@ -37,7 +37,10 @@ OLOPT = ControllerSpec.of("olopt", control_interval=0.02)
 
 def _open_loop_problems() -> set:
     """Keys of the built full-horizon (terminal 'fixed') problems in the structure cache."""
-    return {k for k in transcription._PROBLEMS if k[3].terminal == "fixed"}
+    def options(key):  # the structure key holds the TranscriptionOptions (transcription.structure_key)
+        return next(x for x in key if isinstance(x, transcription.TranscriptionOptions))
+
+    return {k for k in transcription._PROBLEMS if options(k).terminal == "fixed"}
 
 
 def _plan(controllers=(OLOPT,)) -> SweepPlan:
@@ -75,6 +78,7 @@ def test_controller_drops_the_built_nlp_once_solved():
     olopt.solve_open_loop(SHORT, options=transcription.TranscriptionOptions(control_interval=0.02, terminal="fixed"))
     assert len(_open_loop_problems() - before) == 1
     transcription._PROBLEMS.clear()
+    transcription._BOUND.clear()
 
 
 def test_sweep_hands_the_solution_to_workers_unchanged():
