@@ -35,7 +35,10 @@ def test_compiled_loop_equals_plain_loop(name, backend, short):
     measured 2.3e-12 of max|x|, so its bound is 1e-10 of the scale (1e-11 m here), far below any
     physical effect and still a test that a different law on either path would fail.
     """
-    rel = 1e-10 if name == "mpc_rti" else 1e-12
+    # mpc-robust's scenario tree is solved by IPOPT to tol 1e-10 on the scaled problem; inputs that
+    # differ at round-off can take the tree another iteration, so its plans agree to that
+    # tolerance, not to round-off (measured 1.8e-11 of max|x| on MuJoCo): its bound is 1e-10.
+    rel = 1e-10 if name in ("mpc_rti", "mpc-robust") else 1e-12
     # mpc-robust's 3 x 3 scenario tree does not converge at 5 %/5 % on this grasp (IPOPT's
     # iteration limit after an exp overflow in a stiff scenario at t = 1 s: a known limitation,
     # issue 10), so its two paths are compared at 1 %/1 % (measured 6e-14 of max|x|).
