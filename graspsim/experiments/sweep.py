@@ -487,25 +487,43 @@ def make_executor(*, workers: int | None = None, scheduler: str | None = None):
 # -- running a plan --------------------------------------------------------------------
 
 
-def open_loop_solutions(tasks: Sequence[Task]) -> tuple[Callable, tuple] | None:
-    """Solve here, once, each open-loop problem (OLOPT, Eq. 12-18) that ``tasks`` need; the
+def _solve_open_loop(problem: tuple["ControllerSpec", Scenario]) -> dict[str, dict]:
+    """Solve one open-loop problem of :func:`open_loop_solutions` in this process; its cache entries."""
+    from graspsim.controllers import olopt
+
+    spec, scenario = problem
+    before = set(olopt.cached_solutions())
+    try:
+        spec.make().reset(scenario)
+    except SolverError:
+        pass  # left to the workers, which record the failure
+    return {k: v for k, v in olopt.cached_solutions().items() if k not in before}
+
+
+def open_loop_solutions(tasks: Sequence[Task], executor=None) -> tuple[Callable, tuple] | None:
+    """Solve, once, each open-loop problem (OLOPT, Eq. 12-18) that ``tasks`` need; the
     ``(initializer, args)`` that gives the solutions to every worker, or None if none is needed.
 
     The open-loop plan depends on the tissue, the reference and the transcription, never on the
     noise or the seed, so every run of a sweep shares it. Left to the workers, each would build
     the same NLP at the same time (about 140 MiB per process while it is built, and seconds of
     CPU). A problem whose solver fails here is left to the workers, which record the failure.
+
+    A sweep over the tissue (``graspsim mismatch``) has one problem per cell: with several
+    problems and an ``executor`` of several workers, the problems are solved in its pool, one per
+    worker at a time, and their solutions gathered here.
     """
     from graspsim.controllers import olopt
 
-    wanted = {(t.controller, t.scenario) for t in tasks if t.controller.name == "olopt"}
+    wanted = list(dict.fromkeys((t.controller, t.scenario) for t in tasks if t.controller.name == "olopt"))
     if not wanted:
         return None
-    for spec, scenario in wanted:
-        try:
-            spec.make().reset(scenario)
-        except SolverError:
-            pass
+    if executor is not None and len(wanted) > 1 and getattr(executor, "workers", 1) > 1:
+        for entries in executor.imap_unordered(_solve_open_loop, wanted):
+            olopt.add_solutions(entries)
+    else:
+        for problem in wanted:
+            _solve_open_loop(problem)
     return olopt.add_solutions, (olopt.cached_solutions(),)
 
 
@@ -540,7 +558,7 @@ def execute(
     n_before = len(done & {k for p in plans for k in p.keys()})
     tasks = [t for p in plans for t in p.tasks(done)]
     n_todo = sum(len(t.seeds) for t in tasks)
-    init = open_loop_solutions(tasks)
+    init = open_loop_solutions(tasks, executor)
     bar = None
     if progress and n_todo:
         from tqdm import tqdm
