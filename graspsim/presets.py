@@ -172,6 +172,11 @@ class Scenario:
         """Plant state dimension 2 + n_internal: (x1, x2, the tissue's internal states)."""
         return 2 + self.plant_record.n_internal
 
+    def with_known_model(self) -> "Scenario":
+        """This scenario with the controllers' model equal to the truth: the plant's law and values
+        (a known-model baseline of ``graspsim mismatch``, ``@model=truth``)."""
+        return replace(self, model=None, model_tissue=self.plant_tissue)
+
     def for_controllers(self) -> "Scenario":
         """This scenario without the plant's tissue record: what a controller is given."""
         return self if self.plant_tissue is None else replace(self, plant_tissue=None)

@@ -384,3 +384,45 @@ def test_tiny_qlv_mismatch_map(tmp_path, capsys):
     assert by[("2.0", "0.6", "fldb", "1")] == run(make("fldb"), q).costs["measured"].total
     assert main(argv) == 0  # resumes
     assert json.loads((out / "results.json").read_text())["sweep"]["resumed_from"] == 16
+
+
+# ------------------------------------------------------------------ known-model baselines (@model=truth)
+def test_known_model_spec_runs_on_the_truth_and_keys_apart():
+    """``fldb@model=truth`` is FLDB with the plant's tissue as its model: at a mismatched cell it holds
+    the reference to round-off (the test above's control, 1e-9 m), where the belief's FLDB leaves
+    the predicted error; its label and store key differ from the belief's run."""
+    from graspsim.experiments.sweep import ControllerSpec, parse_spec, run_one
+    from graspsim.runner import run
+
+    known = parse_spec("fldb@model=truth")
+    assert known.label == "fldb@model=truth" and known.knows_truth
+    assert parse_spec("fldb").identity() == {"name": "fldb", "options": {}}  # old keys unchanged
+    assert known.identity() != parse_spec("fldb").identity()
+    truth = replace(LIVER, alpha=50.0, beta=12.0)
+    s = Scenario(tissue=truth, model=LIVER)
+    ks = known.scenario_for(s)
+    assert ks.belief == truth and not ks.mismatched
+    r = run(known.make(), ks)
+    k = int(round(8.9 / s.conventions.sample_period))
+    assert abs(r.x[k, 0] - r.x_ref[k, 0]) < 1e-9
+    # the sweep's record of it is that run's J (noise-free: no seed enters)
+    assert run_one(known, s, "ode", {}, key="")["J_measured"] == r.costs["measured"].total
+    # the belief's FLDB pays for its steady hold error (about 1.9x here)
+    assert run_one(ControllerSpec("fldb"), s, "ode", {}, key="")["J_measured"] > r.costs["measured"].total
+
+
+def test_known_model_of_a_qlv_truth_is_the_qlv_law():
+    from graspsim import tissues
+
+    s = Scenario(plant_tissue=tissues.make("qlv"), model=LIVER)
+    assert s.belief_record.model == "exponential"
+    assert s.with_known_model().belief_record == s.plant_record
+
+
+@pytest.mark.parametrize("text", ["fldb@model=oracle", "fldb@model="])
+def test_known_model_bad_value_is_named(text):
+    from graspsim.experiments.sweep import parse_spec
+
+    with pytest.raises(ConfigError) as e:
+        parse_spec(text)
+    assert "model=" in str(e.value) and "model=truth" in str(e.value)

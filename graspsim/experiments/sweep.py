@@ -68,7 +68,7 @@ _SOURCE_DIGEST: str | None = None
 
 def code_version() -> str:
     """The version string that enters every run key: the package version and a digest of the
-    source that computes a run (graspsim's core and plants, the controllers, the MJCF model).
+    source that computes a run (graspsim's core, plants and tissue models, the controllers, the MJCF model).
 
     Results of edited code therefore never mix with older ones: a changed source is
     another configuration (a new ``--out`` folder is needed).
@@ -88,6 +88,7 @@ def code_version() -> str:
         not_numbers = {"cli.py", "bench.py", "__main__.py"}  # do not change a run's numbers
         files = [f for f in sorted(root.glob("*.py")) if f.name not in not_numbers]
         files += sorted((root / "plants").glob("*.py"))
+        files += sorted((root / "tissues").glob("*.py"))  # the tissue laws of plant and belief
         files += [root / "experiments" / "sweep.py"]  # decides what a stored record holds
         files += sorted(Path(graspsim.controllers.__file__).resolve().parent.glob("*.py"))
         files += [default_mjcf()]
@@ -97,6 +98,12 @@ def code_version() -> str:
             h.update(f.read_bytes())
         _SOURCE_DIGEST = h.hexdigest()[:12]
     return f"graspsim {__version__} src {_SOURCE_DIGEST}"
+
+
+MODEL = "model"
+"""The reserved ``--controllers`` key choosing the controller's model: ``NAME@model=truth``."""
+MODEL_BELIEF, MODEL_TRUTH = "belief", "truth"
+MODELS = (MODEL_BELIEF, MODEL_TRUTH)
 
 
 @dataclass(frozen=True)
@@ -110,13 +117,27 @@ class ControllerSpec:
     label: str = ""
     """Name in tables and figures; default the registry name, with its options as in
     ``--controllers``: ``pid@kp=500``."""
+    model: str = MODEL_BELIEF
+    """Whose tissue the controller models: ``"belief"``, the scenario's model (``--model-*``), or
+    ``"truth"``, the plant's (a known-model baseline: ``mpc@model=truth``)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "options", tuple(sorted((str(k), v) for k, v in self.options)))
+        if self.model not in MODELS:
+            raise ConfigError(f"{self.name}@{MODEL}", self.model, "allowed: " + " or ".join(MODELS))
         if not self.label:
             from graspsim.controllers.options import format_value
 
-            object.__setattr__(self, "label", self.name + "".join(f"@{k}={format_value(v)}" for k, v in self.options))
+            label = self.name + "".join(f"@{k}={format_value(v)}" for k, v in self.options)
+            object.__setattr__(self, "label", label + (f"@{MODEL}={self.model}" if self.knows_truth else ""))
+
+    @property
+    def knows_truth(self) -> bool:
+        return self.model == MODEL_TRUTH
+
+    def scenario_for(self, scenario: Scenario) -> Scenario:
+        """The scenario this controller runs: ``scenario``, with the truth as its model if it knows it."""
+        return scenario.with_known_model() if self.knows_truth else scenario
 
     @classmethod
     def of(cls, name: str, *, label: str = "", **options: Any) -> "ControllerSpec":
@@ -128,11 +149,14 @@ class ControllerSpec:
         return make(self.name, **dict(self.options))
 
     def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "options": dict(self.options), "label": self.label}
+        return {"name": self.name, "options": dict(self.options), "label": self.label, "model": self.model}
 
     def identity(self) -> dict[str, Any]:
         """What determines the numbers (the label does not)."""
-        return {"name": self.name, "options": dict(self.options)}
+        out = {"name": self.name, "options": dict(self.options)}
+        if self.knows_truth:  # a belief run keeps the key it always had
+            out["model"] = self.model
+        return out
 
 
 @dataclass(frozen=True)
@@ -170,7 +194,7 @@ def check_controllers(specs: Sequence[ControllerSpec], field: str = "--controlle
     if scenario is not None:
         for s in specs:
             try:
-                s.make().check(scenario)
+                s.make().check(s.scenario_for(scenario))
             except ConfigError as exc:
                 raise ConfigError(f"{field} {s.label}: {exc.field}", exc.value, exc.allowed) from None
 
@@ -330,7 +354,7 @@ def run_one(spec: ControllerSpec, scenario: Scenario, backend: str, plant_option
     }
     t0 = time.perf_counter()
     try:
-        rollout = run(spec.make(), scenario, backend=backend, plant_options=dict(plant_options))
+        rollout = run(spec.make(), spec.scenario_for(scenario), backend=backend, plant_options=dict(plant_options))
     except SimulationDiverged as exc:
         return _failed_record(base, STATUS_DIVERGED, str(exc), time.perf_counter() - t0)
     except SolverError as exc:
@@ -494,7 +518,7 @@ def _solve_open_loop(problem: tuple["ControllerSpec", Scenario]) -> dict[str, di
     spec, scenario = problem
     before = set(olopt.cached_solutions())
     try:
-        spec.make().reset(scenario)
+        spec.make().reset(spec.scenario_for(scenario))
     except SolverError:
         pass  # left to the workers, which record the failure
     return {k: v for k, v in olopt.cached_solutions().items() if k not in before}
@@ -626,6 +650,7 @@ def parse_spec(text: str, *, base: Mapping[str, Mapping[str, Any]] | None = None
     if name not in available():
         raise ConfigError(field, name, "allowed: one of " + ", ".join(available()))
     label = ""
+    model = MODEL_BELIEF
     raw: dict[str, str] = {}
     for pair in pairs:
         key, eq, value = pair.partition("=")
@@ -636,6 +661,10 @@ def parse_spec(text: str, *, base: Mapping[str, Mapping[str, Any]] | None = None
             if not value.strip():
                 raise ConfigError(f"{field} {text}", pair, "allowed: a non-empty label")
             label = value.strip()
+        elif key == MODEL:
+            model = value.strip()
+            if model not in MODELS:
+                raise ConfigError(f"{field} {text}", pair, "allowed: " + " or ".join(f"{MODEL}={m}" for m in MODELS))
         else:
             raw[key] = value
     opts = dict(base.get(name, {})) if base else {}
@@ -646,8 +675,8 @@ def parse_spec(text: str, *, base: Mapping[str, Mapping[str, Any]] | None = None
     # the merged set, built once: range checks that span sources (t_a <= t_p) see it whole
     opts = parse(name, opts, where=f"{field} {text}" + (" with --set" if extra else ""), text=False)
     if not label:
-        label = text if pairs and raw else name
-    return ControllerSpec(name, tuple(opts.items()), label)
+        label = text if pairs and (raw or model != MODEL_BELIEF) else name
+    return ControllerSpec(name, tuple(opts.items()), label, model)
 
 
 def parse_controllers(text: str | Sequence[str] | None, default: Iterable[str], *,
