@@ -15,11 +15,12 @@ Both paths evaluate the same scalar law functions of :mod:`graspsim.controllers.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
+from graspsim.controllers.lawparams import LawParams
 from graspsim.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -31,18 +32,37 @@ class CompiledLaw:
     """A law for the compiled loop: ``u_k = law(kind, params, state, table[k], y1_k, y2_k)``.
 
     ``state`` is updated in place by both paths (integrators, filters).
+
+    Raises:
+        TypeError: ``params`` is not the record type of ``kind`` (:data:`laws.LAWS`). An unknown
+            ``kind`` is refused by the runner, which names the controller.
     """
 
     kind: int
     """Which law of :mod:`graspsim.controllers.laws` (``TABLE``, ``PID``, ``FLDB``...)."""
-    params: np.ndarray
-    """Fixed parameters, float64 (gains, model constants)."""
+    params: LawParams
+    """Fixed parameters by name (gains, model constants): the kind's record of
+    :mod:`graspsim.controllers.lawparams`."""
     state: np.ndarray
     """Mutable controller state, float64."""
     table: np.ndarray
     """Time-indexed inputs of shape (N, ncol): reference samples or a planned force."""
     valid_until: int
     """First sample index at which this law no longer applies (re-plan there)."""
+    packed: np.ndarray = field(init=False, repr=False)
+    """``params`` laid out for the compiled loop (:meth:`LawParams.pack`)."""
+
+    def __post_init__(self) -> None:
+        from graspsim.controllers.laws import LAWS
+
+        if not isinstance(self.params, LawParams):
+            raise TypeError(f"CompiledLaw params {type(self.params).__name__}: allowed: a record of "
+                            "graspsim.controllers.lawparams, not a bare array")
+        if self.kind in LAWS and type(self.params) is not LAWS[self.kind][2]:
+            name, _, want = LAWS[self.kind]
+            raise TypeError(f"CompiledLaw params {type(self.params).__name__} for law {name}: "
+                            f"allowed: {want.__name__}")
+        self.packed = self.params.pack()
 
 
 class Controller(abc.ABC):

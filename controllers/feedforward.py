@@ -32,6 +32,7 @@ import numpy as np
 
 from graspsim import tissues
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import TableParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.tissue import inverse_dynamics
 from graspsim.tissues.base import TissueRecord
@@ -183,7 +184,7 @@ class Feedforward(Controller):
         return laws.table_law(None, None, self._table[k], y[0], y[1])
 
     def compiled(self, k, t, y) -> CompiledLaw:
-        return CompiledLaw(laws.TABLE, np.zeros(1), np.zeros(1), self._table, self._table.shape[0])
+        return CompiledLaw(laws.TABLE, TableParams(), np.zeros(1), self._table, self._table.shape[0])
 
     def info(self) -> dict:
         return {"name": self.name, "midpoint": self.midpoint}

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import FLDBParams, FLDBTissueParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.errors import ConfigError, require_positive
 from graspsim.tissues import dispatch
@@ -68,7 +69,8 @@ class FLDB(Controller):
     def __init__(self, *, options: FLDBOptions | None = None, settling_time: float | None = None):
         o = options or FLDBOptions()
         self.options = FLDBOptions(settling_time if settling_time is not None else o.settling_time)
-        self._params = np.zeros(7)
+        self._record = FLDBParams(*np.zeros(7))
+        self._params = self._record.pack()
         self._state = np.zeros(1)
         self._kind, self._law = laws.FLDB, laws.fldb_law
         self._table = np.zeros((0, 1))
@@ -97,21 +99,24 @@ class FLDB(Controller):
         rec = scenario.model_tissue
         if rec is None:  # the exponential law: Eq. 8 as the paper writes it
             self._kind, self._law = laws.FLDB, laws.fldb_law
-            self._params = np.array([m, d, alpha, beta, *self.coefficients], dtype=float)
+            a1, a2, a3 = self.coefficients
+            self._record = FLDBParams(m=m, d=d, alpha=alpha, beta=beta, a1=a1, a2=a2, a3=a3)
             self._state = np.zeros(1)
         else:
             nx = 2 + rec.n_internal
-            head = [m, d, *self.coefficients, peak, scenario.conventions.sample_period,
-                    float(dispatch.index_of(rec)), float(nx)]
+            a1, a2, a3 = self.coefficients
             self._kind, self._law = laws.FLDB_TISSUE, laws.fldb_tissue_law
-            self._params = np.concatenate([np.array(head, dtype=float), rec.packed()])
+            self._record = FLDBTissueParams(m=m, d=d, a1=a1, a2=a2, a3=a3, peak_force=peak,
+                                            dt=scenario.conventions.sample_period,
+                                            model=dispatch.index_of(rec), nx=nx, tissue=rec.packed())
             self._state = np.zeros(rec.n_internal + 6 * nx)  # z_hat = 0: the tissue at rest
+        self._params = self._record.pack()
 
     def act(self, k, t, y) -> float:
         return self._law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
 
     def compiled(self, k, t, y) -> CompiledLaw:
-        return CompiledLaw(self._kind, self._params, self._state, self._table, self._table.shape[0])
+        return CompiledLaw(self._kind, self._record, self._state, self._table, self._table.shape[0])
 
     def info(self) -> dict:
         a1, a2, a3 = self.coefficients

@@ -27,6 +27,7 @@ from dataclasses import asdict
 import numpy as np
 
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import FLDBAdaptiveParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.fldb import deadbeat_coefficients
 from graspsim.controllers.identification import (
@@ -82,7 +83,8 @@ class AdaptiveFLDB(Controller):
         self.rls = rls
         self.probe = probe
         self.state_feedback = state_feedback
-        self._params = np.zeros(8)
+        self._record = FLDBAdaptiveParams(*np.zeros(5))
+        self._params = self._record.pack()
         self._state = np.zeros(1)
         self._table = np.zeros((0, 2))
         self._estimator_params = np.zeros(0)
@@ -121,15 +123,18 @@ class AdaptiveFLDB(Controller):
         self._estimator_params = ep
         self._initial = s0
         m = scenario.belief.mass  # the model, never the plant (presets)
-        head = np.array([m, *self.coefficients, 0.0, 1.0 if self.state_feedback == "estimate" else 0.0, 0.0, 0.0])
-        self._params = np.ascontiguousarray(np.concatenate([head, ep]))
+        a1, a2, a3 = self.coefficients
+        self._record = FLDBAdaptiveParams(m=m, a1=a1, a2=a2, a3=a3,
+                                          state_feedback=1.0 if self.state_feedback == "estimate" else 0.0,
+                                          estimator=ep)
+        self._params = self._record.pack()
         self._state = s0.copy()
 
     def act(self, k, t, y) -> float:
         return laws.fldb_adaptive_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
 
     def compiled(self, k, t, y) -> CompiledLaw:
-        return CompiledLaw(laws.FLDB_ADAPTIVE, self._params, self._state, self._table, self._table.shape[0])
+        return CompiledLaw(laws.FLDB_ADAPTIVE, self._record, self._state, self._table, self._table.shape[0])
 
     @property
     def estimator_arrays(self) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,10 @@
 Every function here is plain Python on floats and 1-D float64 arrays, marked
 ``register_jitable``: the plain path calls them as they are, and
 :mod:`graspsim.fastloop` compiles these very functions with numba. ``evaluate`` is the one dispatch.
+
+``params`` is the packed array of the law's typed record (:mod:`graspsim.controllers.lawparams`),
+read by the record's field offsets (``params[PID_AT.kp]``): :data:`LAWS` names each kind's
+record, and :class:`graspsim.controllers.base.CompiledLaw` refuses any other.
 """
 
 from __future__ import annotations
@@ -11,6 +15,18 @@ from numba.extending import register_jitable
 
 from graspsim.controllers.estimators import ekf_correct, ekf_n_correct, ekf_n_predict, ekf_predict
 from graspsim.controllers.identification import ident_correct, ident_parameters, ident_predict, ident_state
+from graspsim.controllers.lawparams import (
+    FLDB_ADAPTIVE_AT,
+    FLDB_AT,
+    FLDB_TISSUE_AT,
+    PID_AT,
+    EstimatorParams,
+    FLDBAdaptiveParams,
+    FLDBParams,
+    FLDBTissueParams,
+    PIDParams,
+    TableParams,
+)
 from graspsim.tissue import inverse_dynamics
 from graspsim.tissues import dispatch
 
@@ -42,19 +58,20 @@ def table_law(params, state, row, y1, y2):
 def pid_law(params, state, row, y1, y2):
     """PID on the position error; see :mod:`graspsim.controllers.pid` for params and state layout.
 
-    params = (Kp, Ki, Kd, dt, derivative_mode, filter_alpha, anti_windup, u_max, 1/dt)
+    params = a packed :class:`~graspsim.controllers.lawparams.PIDParams`;
     state  = (integral, previous y1, filtered derivative, started)
     row    = (x1r, x2r)
     """
-    kp, ki, kd, dt = params[0], params[1], params[2], params[3]
-    mode, fa, aw, umax = params[4], params[5], params[6], params[7]
+    kp, ki, kd, dt = params[PID_AT.kp], params[PID_AT.ki], params[PID_AT.kd], params[PID_AT.dt]
+    mode, fa = params[PID_AT.derivative_mode], params[PID_AT.filter_alpha]
+    aw, umax = params[PID_AT.anti_windup], params[PID_AT.u_max]
     e = row[0] - y1
     if mode == 0.0:
         # derivative of the error from the measured velocity: e' = x2r - y2
         de = row[1] - y2
     else:
         # derivative on the measurement by backward difference (zero on the first sample)
-        dy = 0.0 if state[3] == 0.0 else (y1 - state[1]) * params[8]
+        dy = 0.0 if state[3] == 0.0 else (y1 - state[1]) * params[PID_AT.inv_dt]
         de = row[1] - dy
     # first-order low-pass on the derivative; fa = 0 is no filter
     state[2] = fa * state[2] + (1.0 - fa) * de if state[3] != 0.0 else de
@@ -71,10 +88,10 @@ def pid_law(params, state, row, y1, y2):
 def fldb_law(params, state, row, y1, y2):
     """Eq. 8: u = m (a1 x1 + a2 x2 + a3 r) + d x2 + alpha exp(beta x1) - alpha.
 
-    params = (m, d, alpha, beta, a1, a2, a3); row = (r,)
+    params = a packed :class:`~graspsim.controllers.lawparams.FLDBParams`; row = (r,)
     """
-    m, d, alpha, beta = params[0], params[1], params[2], params[3]
-    a1, a2, a3 = params[4], params[5], params[6]
+    m, d, alpha, beta = params[FLDB_AT.m], params[FLDB_AT.d], params[FLDB_AT.alpha], params[FLDB_AT.beta]
+    a1, a2, a3 = params[FLDB_AT.a1], params[FLDB_AT.a2], params[FLDB_AT.a3]
     v = a1 * y1 + a2 * y2 + a3 * row[0]
     return inverse_dynamics(y1, y2, v, m, d, alpha, beta)
 
@@ -83,7 +100,8 @@ def fldb_law(params, state, row, y1, y2):
 def table_ekf_law(params, state, row, y1, y2):
     """The planned force, with the EKF corrected by y1 and predicted under that force.
 
-    params, state: the filter's arrays of :mod:`graspsim.controllers.estimators`.
+    params: a packed :class:`~graspsim.controllers.lawparams.EstimatorParams`, the filter's array of
+    :mod:`graspsim.controllers.estimators` (the record's one field, at offset 0); state: the filter's.
     """
     ekf_correct(params, state, y1)
     u = row[0]
@@ -95,44 +113,41 @@ def table_ekf_law(params, state, row, y1, y2):
 def fldb_adaptive_law(params, state, row, y1, y2):
     """Eq. 8 by certainty equivalence: the estimator corrected by y, the law on its (alpha, beta, d).
 
-    params = (m, a1, a2, a3, unused, state_feedback, unused, unused, *estimator params), where
+    params = a packed :class:`~graspsim.controllers.lawparams.FLDBAdaptiveParams`, whose
     state_feedback 1 feeds back the estimator's state (x1, x2) and 0 the measurement;
     state = the estimator's state (:mod:`graspsim.controllers.identification`);
     row = (r + reference probe, input probe [N]). The estimator is then predicted under the
     commanded force, probe included.
     """
-    ep = params[8:]
+    ep = params[FLDB_ADAPTIVE_AT.estimator:]
     ident_correct(ep, state, y1, y2)
     a, b, d = ident_parameters(ep, state)
     x1, x2 = y1, y2
-    if params[5] > 0.5:
+    if params[FLDB_ADAPTIVE_AT.state_feedback] > 0.5:
         x1, x2 = ident_state(ep, state, y1, y2)
-    v = params[1] * x1 + params[2] * x2 + params[3] * row[0]
-    u = inverse_dynamics(x1, x2, v, params[0], d, a, b) + row[1]
+    v = params[FLDB_ADAPTIVE_AT.a1] * x1 + params[FLDB_ADAPTIVE_AT.a2] * x2 + params[FLDB_ADAPTIVE_AT.a3] * row[0]
+    u = inverse_dynamics(x1, x2, v, params[FLDB_ADAPTIVE_AT.m], d, a, b) + row[1]
     ident_predict(ep, state, u)
     return u
-
-
-FLDB_TISSUE_HEADER = 9
-"""Parameters of :func:`fldb_tissue_law` before the model's packed ``prm``."""
 
 
 @register_jitable
 def fldb_tissue_law(params, state, row, y1, y2):
     """Eq. 8 on any tissue model: u = m (a1 x1 + a2 x2 + a3 r) + d x2 + F(x1, x2, z_hat).
 
-    params = (m, d, a1, a2, a3, peak_force, dt, model index, nx, prm...) (model of
-    :data:`graspsim.tissues.dispatch.INDEXED`, nx = 2 + n); state = (z_hat (n), x (nx),
+    params = a packed :class:`~graspsim.controllers.lawparams.FLDBTissueParams` (model of
+    :data:`graspsim.tissues.dispatch.INDEXED`, nx = 2 + n, prm its packed values); state = (z_hat (n), x (nx),
     RK4 work (5 nx)); row = (r,). z_hat, the model's internal states, is an open-loop observer
     of the tissue's memory: after the force is chosen, one RK4 step of the model's n-state
     plant from (y1, y2, z_hat) under the applied force (limited to +-peak) over the sample
     period gives the next z_hat (:func:`graspsim.tissues.dispatch.rk4_step`, the plant's source).
     """
-    m, d, a1, a2, a3 = params[0], params[1], params[2], params[3], params[4]
-    umax, dt, model = params[5], params[6], params[7]
-    nx = int(params[8])
+    at = FLDB_TISSUE_AT
+    m, d, a1, a2, a3 = params[at.m], params[at.d], params[at.a1], params[at.a2], params[at.a3]
+    umax, dt, model = params[at.peak_force], params[at.dt], params[at.model]
+    nx = int(params[at.nx])
     n = nx - 2
-    prm = params[FLDB_TISSUE_HEADER:]
+    prm = params[at.tissue:]
     v = a1 * y1 + a2 * y2 + a3 * row[0]
     u = m * v + d * y2 + dispatch.force(model, y1, y2, state[0:n], prm)
     if n > 0:
@@ -161,7 +176,8 @@ def table_ekf_tissue_law(params, state, row, y1, y2):
 def table_ident_law(params, state, row, y1, y2):
     """The planned force, with the online estimator (the joint EKF) corrected by y and predicted under it.
 
-    params, state: the estimator's arrays of :mod:`graspsim.controllers.identification`.
+    params: a packed :class:`~graspsim.controllers.lawparams.EstimatorParams` (the estimator's array of
+    :mod:`graspsim.controllers.identification`); state: the estimator's.
     """
     ident_correct(params, state, y1, y2)
     u = row[0]
@@ -169,12 +185,22 @@ def table_ident_law(params, state, row, y1, y2):
     return u
 
 
-KINDS = {TABLE: "TABLE", PID: "PID", FLDB: "FLDB", TABLE_EKF: "TABLE_EKF", FLDB_ADAPTIVE: "FLDB_ADAPTIVE",
-         FLDB_TISSUE: "FLDB_TISSUE", TABLE_EKF_TISSUE: "TABLE_EKF_TISSUE", TABLE_IDENT: "TABLE_IDENT"}
+LAWS = {
+    TABLE: ("TABLE", table_law, TableParams),
+    PID: ("PID", pid_law, PIDParams),
+    FLDB: ("FLDB", fldb_law, FLDBParams),
+    TABLE_EKF: ("TABLE_EKF", table_ekf_law, EstimatorParams),
+    FLDB_ADAPTIVE: ("FLDB_ADAPTIVE", fldb_adaptive_law, FLDBAdaptiveParams),
+    FLDB_TISSUE: ("FLDB_TISSUE", fldb_tissue_law, FLDBTissueParams),
+    TABLE_EKF_TISSUE: ("TABLE_EKF_TISSUE", table_ekf_tissue_law, EstimatorParams),
+    TABLE_IDENT: ("TABLE_IDENT", table_ident_law, EstimatorParams),
+}
+"""Every law kind :func:`evaluate` knows: (name, function, parameter record type)."""
+
+KINDS = {k: v[0] for k, v in LAWS.items()}
 """Every law kind :func:`evaluate` knows, by number."""
 
-ALLOWED_KINDS = ("allowed: 0 (TABLE), 1 (PID), 2 (FLDB), 3 (TABLE_EKF), 4 (FLDB_ADAPTIVE), 5 (FLDB_TISSUE), "
-                 "6 (TABLE_EKF_TISSUE), 7 (TABLE_IDENT)")
+ALLOWED_KINDS = "allowed: " + ", ".join(f"{k} ({v})" for k, v in KINDS.items())
 
 UNKNOWN_KIND = "unknown law kind; " + ALLOWED_KINDS
 """The error of :func:`evaluate`: one constant string, because numba before 0.68 cannot lower a

@@ -92,6 +92,7 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import EstimatorParams, TableParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.estimators import EKFSettings, estimator
 from graspsim.controllers.rti import HESSIANS, QP_SOLVERS, rti_solver
@@ -296,10 +297,12 @@ class MPC(Controller):
         self._plan_state_every = 1
         if self.estimator == "ekf":  # the 2-state filter, or the n-state one of a non-exponential belief
             self._kind, self._params, self._state, self._correct = estimator(scenario, self.ekf)  # x(0) = 0, Sec. V
+            self._record = EstimatorParams(self._params)
             self._initial = self._state.copy()
         else:
             self._kind = laws.TABLE
-            self._params = np.zeros(1)
+            self._record = TableParams()
+            self._params = self._record.pack()
             self._state = np.zeros(1)
 
     def _estimate(self, y) -> np.ndarray:
@@ -444,7 +447,7 @@ class MPC(Controller):
         if k != self._next:
             raise RuntimeError(f"MPC re-plans at sample {self._next}, was asked at {k}")
         self._plan(k, t, y)
-        return CompiledLaw(self._kind, self._params, self._state, self._table, self._next)
+        return CompiledLaw(self._kind, self._record, self._state, self._table, self._next)
 
     def trace(self) -> dict[str, np.ndarray]:
         """The plans of the last run and the filter that made their initial states.

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import EstimatorParams
 from graspsim.controllers.base import register
 from graspsim.controllers.estimators import EKFSettings
 from graspsim.controllers.feedforward import feedforward_force, sample_times
@@ -88,6 +89,7 @@ class AdaptiveMPC(MPC):
         self._kind = laws.TABLE_IDENT
         ep, s0 = joint_ekf_params(scenario, self.joint_ekf)
         self._params, self._state = np.ascontiguousarray(ep), s0.copy()
+        self._record = EstimatorParams(self._params)
         self._estimator_params, self._initial = ep.copy(), s0.copy()
         self._belief = scenario.belief
         self._weights = scenario.task_weights

@@ -51,7 +51,10 @@ from graspsim.errors import ConfigError, SolverError
 
 MAX_SCENARIOS = 50
 _TREES: dict = {}
-"""Built scenario trees by (models, weights, K, options, shared intervals), the 8 latest."""
+"""Built scenario trees by (models, weights, K, options, shared intervals), the :data:`_TREES_MAX` latest."""
+_TREES_MAX = 2
+"""A run builds two trees (warm and cold options) of S problems each; a sweep's cells have a tree
+each (rho of Eq. 25 follows the truth), so only the current cell's are worth keeping."""
 
 
 def scenario_grid(scale=(0.5, 2.0), points: int = 3, scenarios=None) -> list[tuple[float, float]]:
@@ -92,6 +95,9 @@ class ScenarioTree:
 
     def __init__(self, problems, references, n_shared: int, options: TranscriptionOptions) -> None:
         self.problems, self.references = list(problems), list(references)
+        self.fallback = True
+        """On a tree that does not converge, plan on the nominal scenario alone (:meth:`_nominal`)
+        instead of raising :class:`SolverError`; set per run from ``RobustMPC.tree_fallback``."""
         pr0 = self.problems[0]
         self.S = S = len(self.problems)
         self.K, self.d, self.nu, self.nw, self.ng = pr0.K, pr0.d, pr0.nu, pr0.nw, pr0.ng
@@ -117,6 +123,17 @@ class ScenarioTree:
         self.n_g = int(nlp["g"].numel())
         self.solver = _nlpsol(nlp, replace(options, solver="ipopt"), pr0.K, pr0.d, pr0.nu, self.n_g)
         self.options = options
+
+    def _nominal(self, x0, ref, t0, x_final, terminal_weights, input_limit, tree_stats):
+        """Scenario 1's problem alone (``mpc``'s plan on the nominal model), cold: the re-plan of a
+        tree that did not converge. Its ``raw`` is None, so the next re-plan starts the tree cold."""
+        sol = self.problems[0].solve(x0, ref, t0=t0, x_final=x_final, terminal_weights=terminal_weights,
+                                     input_limit=input_limit)
+        sol.stats = dict(sol.stats, fallback=True, tree_status=tree_stats["status"],
+                         tree_iterations=tree_stats["iterations"],
+                         wall_time=tree_stats["wall_time"] + sol.stats["wall_time"])
+        sol.raw = None
+        return sol
 
     def _split(self, v: np.ndarray, n: int, s: int) -> np.ndarray:
         return v[s * n:(s + 1) * n]
@@ -170,7 +187,9 @@ class ScenarioTree:
         stats = {"status": _status("ipopt", st), "success": bool(st["success"]),
                  "iterations": int(st["iter_count"]), "wall_time": wall, "scenarios": self.S}
         if not st["success"]:
-            raise SolverError("ipopt", stats["status"], f"after {stats['iterations']} iterations (scenario tree)")
+            if not self.fallback:
+                raise SolverError("ipopt", stats["status"], f"after {stats['iterations']} iterations (scenario tree)")
+            return self._nominal(x0, refs[0], t0, x_final, terminal_weights, input_limit, stats)
         x, lg, lx = (np.asarray(res[k], float).ravel() for k in ("x", "lam_g", "lam_x"))
         sol = self.problems[0].solution(x[:self.nw], lg[:self.ng], lx[:self.nw], float(res["f"]), refs[0], t0, stats)
         sol.raw = {"x": x, "lam_g": lg, "lam_x": lx}
@@ -185,6 +204,10 @@ class RobustMPC(MPC):
         scenario_scale: (lo, hi), the range of the factors on the belief's alpha and beta.
         scenario_points: factors per axis (log-spaced; n x n scenarios; odd n includes the belief).
         scenarios: explicit ((alpha factor, beta factor), ...) instead of the grid; 1..50.
+        tree_fallback: a re-plan whose tree IPOPT does not solve is planned on the nominal
+            scenario alone (``mpc``'s problem, counted in ``info()["tree_fallbacks"]``) instead of
+            ending the run with a SolverError. With noisy state estimates the stacked NLP can stall
+            (IPOPT: Search_Direction_Becomes_Too_Small) short of tol = 1e-10.
         Every other option is :class:`~controllers.mpc.MPC`'s (solver: IPOPT on the stacked NLP).
     """
 
@@ -193,8 +216,12 @@ class RobustMPC(MPC):
                  control_interval: float = 0.01, control: str = "hold", feedforward: bool = True,
                  input_limit: float | None = None, terminal_weights: tuple[float, float] = (0.0, 0.0),
                  estimator: str = "ekf", ekf: EKFSettings = EKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
-                 scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500) -> None:
+                 scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500,
+                 tree_fallback: bool = True) -> None:
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
+        if not isinstance(tree_fallback, bool):
+            raise ConfigError("tree_fallback", tree_fallback, "allowed: true or false")
+        self.tree_fallback = tree_fallback
         MPC.__init__(self, prediction_horizon=prediction_horizon, applied_horizon=applied_horizon,
                      control_interval=control_interval, control=control, feedforward=feedforward,
                      input_limit=input_limit, terminal_weights=terminal_weights, estimator=estimator, ekf=ekf,
@@ -220,11 +247,12 @@ class RobustMPC(MPC):
             key = (tuple(models), scenario.task_weights, self.n_intervals, opts, n_shared)
             if key not in _TREES:  # built once per structure and grid, as the transcription's problems
                 prs = [problem(m, scenario.task_weights, self.n_intervals, opts) for m in models]
-                if len(_TREES) >= 8:
+                while len(_TREES) >= _TREES_MAX:
                     _TREES.pop(next(iter(_TREES)))
                 _TREES[key] = ScenarioTree(prs, refs, n_shared, opts)
             trees[opts] = _TREES[key]
             trees[opts].references = refs  # the task's reference of this run, u_r and u_ff of each model
+            trees[opts].fallback = self.tree_fallback
         self._problem = trees[self.transcription]
         self._problem_cold = trees[self._cold]
         if self.transcription.feedforward:  # the applied force is scenario 1's u_ff + delta
@@ -237,5 +265,7 @@ class RobustMPC(MPC):
     def info(self) -> dict[str, Any]:
         out = super().info()
         out.update({"scenarios": [list(p) for p in self.grid], "scenario_scale": list(self.scenario_scale),
-                    "scenario_points": self.scenario_points, "n_shared_intervals": max(1, self.n_applied_intervals)})
+                    "scenario_points": self.scenario_points, "n_shared_intervals": max(1, self.n_applied_intervals),
+                    "tree_fallback": self.tree_fallback,
+                    "tree_fallbacks": sum(1 for s in self.solves if s.get("fallback"))})
         return out

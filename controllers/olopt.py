@@ -43,6 +43,7 @@ import numpy as np
 
 from graspsim import heap
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import TableParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.transcription import (
     CollocationProblem,
@@ -197,7 +198,7 @@ class OptimalOpenLoop(Controller):
         return laws.table_law(None, None, self._table[k], y[0], y[1])
 
     def compiled(self, k, t, y) -> CompiledLaw:
-        return CompiledLaw(laws.TABLE, np.zeros(1), np.zeros(1), self._table, self._table.shape[0])
+        return CompiledLaw(laws.TABLE, TableParams(), np.zeros(1), self._table, self._table.shape[0])
 
     def info(self) -> dict:
         return {

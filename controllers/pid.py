@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graspsim.controllers import laws
+from graspsim.controllers.lawparams import PIDParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
@@ -131,7 +132,8 @@ class PID(Controller):
             if v is not None
         }
         self.options = PIDOptions(**{**asdict(o), **flat_o})
-        self._params = np.zeros(8)
+        self._record = PIDParams(*np.zeros(9))
+        self._params = self._record.pack()
         self._state = np.zeros(4)
         self._table = np.zeros((0, 2))
 
@@ -161,27 +163,25 @@ class PID(Controller):
         self._table = np.ascontiguousarray(ref.x_ref[:n])
         tau = self.filter_time_constant
         fa = math.exp(-dt / tau) if tau > 0.0 else 0.0
-        self._params = np.array(
-            [
-                self.gains.kp,
-                self.gains.ki,
-                self.gains.kd,
-                dt,
-                0.0 if opt.derivative == "velocity" else 1.0,
-                fa,
-                1.0 if opt.anti_windup else 0.0,
-                scenario.actuator_limit,
-                1.0 / dt,
-            ],
-            dtype=float,
+        self._record = PIDParams(
+            kp=self.gains.kp,
+            ki=self.gains.ki,
+            kd=self.gains.kd,
+            dt=dt,
+            derivative_mode=0.0 if opt.derivative == "velocity" else 1.0,
+            filter_alpha=fa,
+            anti_windup=1.0 if opt.anti_windup else 0.0,
+            u_max=scenario.actuator_limit,
+            inv_dt=1.0 / dt,
         )
+        self._params = self._record.pack()
         self._state = np.zeros(4)
 
     def act(self, k, t, y) -> float:
         return laws.pid_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
 
     def compiled(self, k, t, y) -> CompiledLaw:
-        return CompiledLaw(laws.PID, self._params, self._state, self._table, self._table.shape[0])
+        return CompiledLaw(laws.PID, self._record, self._state, self._table, self._table.shape[0])
 
     def info(self) -> dict:
         return {"name": self.name, **asdict(self.gains), **asdict(self.options),

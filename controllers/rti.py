@@ -445,6 +445,9 @@ class _ThreadState:
 
 
 _SOLVERS: dict = {}
+_SOLVERS_MAX = 8
+"""RTI solvers kept, the latest (each holds its problem: bounded as the problems are, see
+:data:`graspsim.controllers.transcription._PROBLEMS_MAX`)."""
 
 
 def rti_solver(problem: CollocationProblem, *, hessian: str = "gauss_newton", fallback: bool = False,
@@ -453,5 +456,7 @@ def rti_solver(problem: CollocationProblem, *, hessian: str = "gauss_newton", fa
     built once per structure."""
     key = (id(problem), hessian, bool(fallback), qp_solver)
     if key not in _SOLVERS:
+        while len(_SOLVERS) >= _SOLVERS_MAX:
+            _SOLVERS.pop(next(iter(_SOLVERS)))
         _SOLVERS[key] = (problem, RTISolver(problem, hessian=hessian, fallback=fallback, qp_solver=qp_solver))
     return _SOLVERS[key][1]

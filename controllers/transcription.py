@@ -854,11 +854,25 @@ def structure_key(tissue: TissueParams, weights: CostWeights, n_intervals: int,
 
 
 _PROBLEMS: dict = {}
-"""Built problems by :func:`structure_key`."""
+"""Built problems by :func:`structure_key`, least recently used first."""
+_PROBLEMS_MAX = 8
+"""Built structures kept. A sweep over the tissue (``graspsim mismatch``) meets a new structure in
+every cell (rho of Eq. 25 follows the truth), ~17 MiB each at t_p = 1 s, h = 10 ms: unbounded, a
+worker of the 9 x 9 map held 2.3 GiB. A run uses two (the warm and the cold options), ``mpc-robust``
+one per scenario; tasks run cell by cell, so an evicted structure is seldom asked for again."""
 _BOUND: dict = {}
 """Their views bound to model values, by (structure, tissue, model): one object per belief, so that
 caches keyed by the problem (:func:`graspsim.controllers.rti.rti_solver`) see the same one."""
 _BOUND_MAX = 256
+
+
+def _evict_problems() -> None:
+    """Drop the least recently used structures (and their bound views) beyond :data:`_PROBLEMS_MAX`."""
+    while len(_PROBLEMS) > _PROBLEMS_MAX:
+        old = next(iter(_PROBLEMS))
+        del _PROBLEMS[old]
+        for vkey in [v for v in _BOUND if v[0] == old]:
+            del _BOUND[vkey]
 
 
 def problem(
@@ -869,12 +883,15 @@ def problem(
     structure (:func:`structure_key`) and bound to these values (:meth:`CollocationProblem.bind`)."""
     key = structure_key(tissue, weights, n_intervals, options, model)
     vkey = (key, tissue, model)
+    core = _PROBLEMS.pop(key, None)
+    if core is not None:
+        _PROBLEMS[key] = core  # the most recently used now
     bound = _BOUND.get(vkey)
     if bound is not None:
         return bound
-    core = _PROBLEMS.get(key)
     if core is None:
         core = _PROBLEMS[key] = CollocationProblem(tissue, weights, int(n_intervals), options, model=model)
+        _evict_problems()
         bound = core
     else:
         bound = core if (core.tissue, core.model) == (tissue, model) else core.bind(tissue, model)

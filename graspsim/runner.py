@@ -213,7 +213,7 @@ def _run_fast(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, y
                              f"at sample {k}; {laws.ALLOWED_KINDS}")
         k_end = min(int(law.valid_until), n)
         status = segment(
-            law.kind, law.params, law.state, law.table, k, k_end, x,
+            law.kind, law.packed, law.state, law.table, k, k_end, x,
             noise.input, noise.position, vv, measure_velocity, runaway, plant_tuple,
             xs, ys, us, uas,
         )

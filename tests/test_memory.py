@@ -115,3 +115,30 @@ def test_pool_with_handed_solutions_equals_in_process(tmp_path):
     pool = rows("pool", LocalExecutor(2))
     assert len(pool) == plan.n_runs and all(r["status"] == "ok" for r in pool)
     assert pool == rows("inproc", LocalExecutor(1))
+
+
+def test_structure_cache_is_bounded_over_a_tissue_sweep():
+    """A sweep over the truth meets a new NLP structure per cell (rho of Eq. 25 follows the truth):
+    the cache keeps the :data:`transcription._PROBLEMS_MAX` latest, their bound views with them,
+    and a problem asked for again after eviction is rebuilt to the same numbers."""
+    from graspsim.experiments import mismatch
+
+    transcription._PROBLEMS.clear()
+    transcription._BOUND.clear()
+    opts = transcription.TranscriptionOptions(control_interval=0.02)
+    cells = [mismatch.cell_scenario(SHORT, a, 1.0) for a in np.geomspace(0.33, 3, transcription._PROBLEMS_MAX + 3)]
+    first = None
+    for sc in cells:
+        pr = transcription.problem(sc.belief, sc.task_weights, 10, opts)
+        first = first or (pr, sc)
+        assert len(transcription._PROBLEMS) <= transcription._PROBLEMS_MAX
+        assert {v[0] for v in transcription._BOUND} <= set(transcription._PROBLEMS)
+    pr0, sc0 = first
+    assert transcription.structure_key(sc0.belief, sc0.task_weights, 10, opts) not in transcription._PROBLEMS
+    again = transcription.problem(sc0.belief, sc0.task_weights, 10, opts)
+    assert again is not pr0  # rebuilt
+    x0, ref = np.zeros(2), again.reference_samples(sc0.belief_reference, 0.0)
+    a, b = pr0.solve(x0, ref), again.solve(x0, ref)
+    assert a.objective == b.objective  # the same NLP, the same IPOPT iterations: bit for bit
+    transcription._PROBLEMS.clear()
+    transcription._BOUND.clear()

@@ -128,3 +128,23 @@ def test_adaptive_fast_path_equals_plain_path():
     assert fast.cost.total == pytest.approx(plain.cost.total, rel=rel)
     assert fast.controller_info["estimates"]["alpha"] == pytest.approx(
         plain.controller_info["estimates"]["alpha"], rel=1e-12)
+
+
+def test_robust_tree_that_stalls_falls_back_to_the_nominal_plan(short):
+    """At 5 %/5 % on the 2-s grasp (seed 11) the 3 x 3 tree stalls in IPOPT at some re-plan: with
+    ``tree_fallback=False`` the run ends in that SolverError; by default that re-plan is planned on
+    the nominal scenario alone, counted, and the grasp goes on (finite J, every later re-plan made)."""
+    from graspsim.errors import SolverError
+
+    sc = short.with_noise(5.0, 5.0, seed=11)
+    with pytest.raises(SolverError, match="scenario tree"):
+        run(make("mpc-robust", tree_fallback=False), sc)
+    c = make("mpc-robust")
+    r = run(c, sc)
+    info = c.info()
+    assert info["tree_fallbacks"] >= 1 and math.isfinite(r.cost.total)
+    falls = [s for s in c.solves if s.get("fallback")]
+    assert len(falls) == info["tree_fallbacks"] and all(s["status"] == "Solve_Succeeded" for s in falls)
+    assert len(c.solves) == math.ceil(short.reference_spec.t_final / c.applied_horizon)
+    with pytest.raises(ConfigError, match="tree_fallback"):
+        make("mpc-robust", tree_fallback="maybe")

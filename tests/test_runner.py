@@ -5,6 +5,7 @@ import pytest
 
 from graspsim.controllers import available, make
 from graspsim.controllers.base import CompiledLaw, Controller
+from graspsim.controllers.lawparams import TableParams
 from graspsim.controllers import laws
 from graspsim.errors import SimulationDiverged
 from graspsim.presets import Conventions, Scenario
@@ -115,7 +116,7 @@ class _Runaway(Controller):
         return -5000.0
 
     def compiled(self, k, t, y):
-        return CompiledLaw(laws.TABLE, np.zeros(1), np.zeros(1), self.table, self.table.shape[0])
+        return CompiledLaw(laws.TABLE, TableParams(), np.zeros(1), self.table, self.table.shape[0])
 
 
 @pytest.mark.parametrize("fast", [True, False])
@@ -152,7 +153,7 @@ class _UnknownLaw(_Runaway):
     name = "unknown-law"
 
     def compiled(self, k, t, y):
-        return CompiledLaw(99, np.zeros(1), np.zeros(1), self.table, self.table.shape[0])
+        return CompiledLaw(99, TableParams(), np.zeros(1), self.table, self.table.shape[0])
 
 
 def test_unknown_law_kind_raises_on_both_paths(short):
