@@ -130,21 +130,55 @@ def test_adaptive_fast_path_equals_plain_path():
         plain.controller_info["estimates"]["alpha"], rel=1e-12)
 
 
-def test_robust_tree_that_stalls_falls_back_to_the_nominal_plan(short):
-    """At 5 %/5 % on the 2-s grasp (seed 11) the 3 x 3 tree stalls in IPOPT at some re-plan: with
-    ``tree_fallback=False`` the run ends in that SolverError; by default that re-plan is planned on
-    the nominal scenario alone, counted, and the grasp goes on (finite J, every later re-plan made)."""
+class _Stalling:
+    """A tree solver that answers as IPOPT does when it stalls: its iterate, success False."""
+
+    def __init__(self, solver):
+        self.solver = solver
+
+    def __call__(self, **kw):
+        return self.solver(**kw)
+
+    def stats(self):
+        return dict(self.solver.stats(), success=False, return_status="Search_Direction_Becomes_Too_Small")
+
+
+def test_robust_tree_that_stalls_falls_back_to_the_nominal_plan(short, monkeypatch):
+    """A re-plan whose tree IPOPT does not solve: with ``tree_fallback=False`` the run ends in that
+    SolverError; by default the re-plan is planned on the nominal scenario alone (counted), so a
+    tree of the belief alone that stalls at every re-plan is ``mpc`` on IPOPT, each plan solved
+    cold: J equal to IPOPT's tolerance (tol 1e-10 on the scaled objective, J/rho ~ 1: 1e-8)."""
+    from graspsim.controllers import mpc_robust
     from graspsim.errors import SolverError
 
-    sc = short.with_noise(5.0, 5.0, seed=11)
+    real = mpc_robust._nlpsol
+    monkeypatch.setattr(mpc_robust, "_nlpsol", lambda *a, **k: _Stalling(real(*a, **k)))
+    mpc_robust._TREES.clear()
+    try:
+        sc = short.with_noise(5.0, 5.0, seed=11)
+        with pytest.raises(SolverError, match="scenario tree"):
+            run(make("mpc-robust", scenarios=((1.0, 1.0),), tree_fallback=False), sc)
+        c = make("mpc-robust", scenarios=((1.0, 1.0),))
+        r = run(c, sc)
+        info = c.info()
+        assert info["tree_fallbacks"] == len(c.solves) == math.ceil(short.reference_spec.t_final / c.applied_horizon)
+        ref = run(make("mpc", solver="ipopt", warm_start="none"), sc)
+        assert r.cost.total == pytest.approx(ref.cost.total, rel=1e-8)
+    finally:
+        mpc_robust._TREES.clear()
+    with pytest.raises(ConfigError, match="tree_fallback"):
+        make("mpc-robust", tree_fallback="maybe")
+
+
+@pytest.mark.slow
+def test_robust_tree_stalls_on_the_paper_grasp_and_the_run_goes_on():
+    """The real case (20 s, 5 %/5 %, seed 2): the 3 x 3 tree stalls at the 13th re-plan (IPOPT:
+    Search_Direction_Becomes_Too_Small); the fallback plans it on the nominal model and the grasp ends."""
+    from graspsim.errors import SolverError
+
+    sc = Scenario().with_noise(5.0, 5.0, 2)
     with pytest.raises(SolverError, match="scenario tree"):
         run(make("mpc-robust", tree_fallback=False), sc)
     c = make("mpc-robust")
     r = run(c, sc)
-    info = c.info()
-    assert info["tree_fallbacks"] >= 1 and math.isfinite(r.cost.total)
-    falls = [s for s in c.solves if s.get("fallback")]
-    assert len(falls) == info["tree_fallbacks"] and all(s["status"] == "Solve_Succeeded" for s in falls)
-    assert len(c.solves) == math.ceil(short.reference_spec.t_final / c.applied_horizon)
-    with pytest.raises(ConfigError, match="tree_fallback"):
-        make("mpc-robust", tree_fallback="maybe")
+    assert c.info()["tree_fallbacks"] >= 1 and math.isfinite(r.cost.total) and len(c.solves) == 20

@@ -40,9 +40,10 @@ def test_compiled_loop_equals_plain_loop(name, backend, short):
     # differ at round-off can take the tree another iteration, so its plans agree to that
     # tolerance, not to round-off (measured 1.8e-11 of max|x| on MuJoCo): its bound is 1e-10.
     rel = 1e-10 if name in ("mpc_rti", "mpc-robust") else 1e-12
-    # mpc-robust's 3 x 3 scenario tree does not converge at 5 %/5 % on this grasp (IPOPT's
-    # iteration limit after an exp overflow in a stiff scenario at t = 1 s: a known limitation,
-    # issue 10), so its two paths are compared at 1 %/1 % (measured 6e-14 of max|x|).
+    # mpc-robust's 3 x 3 scenario tree is ill-conditioned at 5 %/5 % on this grasp: inputs that
+    # differ at round-off take IPOPT to different points of it (the two paths part by 0.4 m, with
+    # or without the nominal fallback: a known limitation, issue 10), so its two paths are
+    # compared at 1 %/1 % (measured 6e-14 of max|x|).
     sc = short.with_noise(*((1.0, 1.0) if name == "mpc-robust" else (5.0, 5.0)), seed=11)
     fast = run(make(name), sc, backend=backend, fast=True)
     plain = run(make(name), sc, backend=backend, fast=False)

@@ -149,7 +149,8 @@ class ControllerSpec:
         return make(self.name, **dict(self.options))
 
     def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "options": dict(self.options), "label": self.label, "model": self.model}
+        return {"name": self.name, "options": dict(self.options), "label": self.label,
+                **({"model": self.model} if self.knows_truth else {})}
 
     def identity(self) -> dict[str, Any]:
         """What determines the numbers (the label does not)."""
