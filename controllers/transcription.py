@@ -855,11 +855,12 @@ def structure_key(tissue: TissueParams, weights: CostWeights, n_intervals: int,
 
 _PROBLEMS: dict = {}
 """Built problems by :func:`structure_key`, least recently used first."""
-_PROBLEMS_MAX = 8
+_PROBLEMS_MAX = 4
 """Built structures kept. A sweep over the tissue (``graspsim mismatch``) meets a new structure in
 every cell (rho of Eq. 25 follows the truth), ~17 MiB each at t_p = 1 s, h = 10 ms: unbounded, a
-worker of the 9 x 9 map held 2.3 GiB. A run uses two (the warm and the cold options), ``mpc-robust``
-one per scenario; tasks run cell by cell, so an evicted structure is seldom asked for again."""
+worker of the 9 x 9 map held 2.3 GiB. A run uses two (the warm and the cold options; ``mpc-robust``'s
+scenarios share them, their values being parameters): four keep the current cell's and the last
+one's; tasks run cell by cell, so an evicted structure is seldom asked for again."""
 _BOUND: dict = {}
 """Their views bound to model values, by (structure, tissue, model): one object per belief, so that
 caches keyed by the problem (:func:`graspsim.controllers.rti.rti_solver`) see the same one."""

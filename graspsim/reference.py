@@ -163,7 +163,7 @@ class ReferenceSamples(NamedTuple):
     """(N+1,) u_r of Eq. 5 in [N]."""
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=4)  # ~8 MiB each at 200,000 samples: a sweep over truths meets one per cell
 def sampled_reference(spec: ReferenceSpec, tissue: TissueParams, n: int, sample_period: float) -> ReferenceSamples:
     """The reference at t_k = k sample_period, k = 0..n, cached and read-only.
 
