@@ -130,3 +130,19 @@ def test_seeds_on_threads_equal_the_sweep_records():
     assert len({r["J_measured"] for r in one}) == 4  # four seeds, four different noises
     with pytest.raises(Exception, match="workers"):
         run_seeds(spec, sc, [0], workers=0)
+
+
+def test_task_sizes_follow_the_cost_of_a_run():
+    """Tasks aim at ~TARGET_TASK_S of work: a PID task holds many seeds, an mpc-robust task one
+    (its runs cost seconds to minutes, so a kill loses one run), and re-planning 10x as often
+    makes an MPC task 10x smaller."""
+    from graspsim.experiments.sweep import ControllerSpec, SweepPlan
+    from graspsim.presets import Scenario
+
+    specs = (ControllerSpec("pid"), ControllerSpec("mpc"), ControllerSpec.of("mpc", applied_horizon=0.1),
+             ControllerSpec("mpc-robust"), ControllerSpec("mpc-adaptive"))
+    plan = SweepPlan(controllers=specs, scenario=Scenario(), cells=((5.0, 5.0),), seeds=tuple(range(40)))
+    size = {s.label: plan.chunk_size(s) for s in specs}
+    assert size["mpc-robust"] == 1 and size["pid"] >= 20
+    assert size["mpc"] == 10 * size["mpc@applied_horizon=0.1"] or size["mpc@applied_horizon=0.1"] == 1
+    assert size["mpc-adaptive"] < size["mpc"]
