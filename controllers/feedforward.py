@@ -32,8 +32,8 @@ import numpy as np
 
 from graspsim import tissues
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import TableParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.lawparams import TableParams
 from graspsim.tissue import inverse_dynamics
 from graspsim.tissues.base import TissueRecord
 

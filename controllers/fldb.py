@@ -34,8 +34,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import FLDBParams, FLDBTissueParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.lawparams import FLDBParams, FLDBTissueParams
 from graspsim.errors import ConfigError, require_positive
 from graspsim.tissues import dispatch
 

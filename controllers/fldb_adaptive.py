@@ -27,7 +27,6 @@ from dataclasses import asdict
 import numpy as np
 
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import FLDBAdaptiveParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.fldb import deadbeat_coefficients
 from graspsim.controllers.identification import (
@@ -38,6 +37,7 @@ from graspsim.controllers.identification import (
     estimate_report,
     estimator_arrays,
 )
+from graspsim.controllers.lawparams import FLDBAdaptiveParams
 from graspsim.errors import ConfigError, require_choice, require_positive
 
 STATE_FEEDBACK = ("measurement", "estimate")

@@ -92,9 +92,9 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import EstimatorParams, TableParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
 from graspsim.controllers.estimators import EKFSettings, estimator
+from graspsim.controllers.lawparams import EstimatorParams, TableParams
 from graspsim.controllers.rti import HESSIANS, QP_SOLVERS, rti_solver
 from graspsim.controllers.transcription import (
     SOLVERS,

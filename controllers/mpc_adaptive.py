@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import EstimatorParams
 from graspsim.controllers.base import register
 from graspsim.controllers.estimators import EKFSettings
 from graspsim.controllers.feedforward import feedforward_force, sample_times
@@ -41,6 +40,7 @@ from graspsim.controllers.identification import (
     ident_parameters,
     joint_ekf_params,
 )
+from graspsim.controllers.lawparams import EstimatorParams
 from graspsim.controllers.mpc import MPC
 from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions, problem
 from graspsim.errors import ConfigError

@@ -43,8 +43,8 @@ import numpy as np
 
 from graspsim import heap
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import TableParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.lawparams import TableParams
 from graspsim.controllers.transcription import (
     CollocationProblem,
     CollocationSolution,

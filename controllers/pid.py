@@ -27,8 +27,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graspsim.controllers import laws
-from graspsim.controllers.lawparams import PIDParams
 from graspsim.controllers.base import CompiledLaw, Controller, register
+from graspsim.controllers.lawparams import PIDParams
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 
 DERIVATIVES = ("velocity", "difference")
