@@ -106,7 +106,7 @@ from graspsim.controllers.transcription import (
     sample_plan,
     samples_per_interval,
 )
-from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
+from graspsim.errors import ConfigError, SolverError, require_choice, require_nonnegative, require_positive
 
 ESTIMATORS = ("measurement", "ekf")
 PLAN_STATE_VALUES = 1_500_000
@@ -155,6 +155,10 @@ class MPC(Controller):
             stopping the run with a SolverError (counted in ``info()["rti_fallbacks"]``).
         rti_qp_solver: the RTI's QP solver on the condensed QP, ``"riccati"`` (default; HPIPM once
             an input limit is set) or ``"hpipm"`` (:data:`controllers.rti.QP_SOLVERS`).
+        replan_fallback: a re-plan whose solver fails (SolverError) applies the last solved plan's
+            continuation over its window instead, if that plan reaches past the window (t_a < t_p),
+            and the next re-plan starts cold; counted in ``info()["replan_fallbacks"]``. Without
+            such a plan (the first, or t_a = t_p) the SolverError ends the run, as with False.
     """
 
     has_compiled = True
@@ -181,6 +185,7 @@ class MPC(Controller):
         rti_hessian: str = "gauss_newton",
         rti_fallback: bool = True,
         rti_qp_solver: str = "riccati",
+        replan_fallback: bool = True,
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
         require_positive("applied_horizon", applied_horizon)
@@ -213,6 +218,9 @@ class MPC(Controller):
         self.rti_hessian = rti_hessian
         self.rti_fallback = bool(rti_fallback)
         self.rti_qp_solver = rti_qp_solver
+        if not isinstance(replan_fallback, bool):
+            raise ConfigError("replan_fallback", replan_fallback, "allowed: true or false")
+        self.replan_fallback = replan_fallback
         self.transcription = TranscriptionOptions(
             control_interval=control_interval, control=control, feedforward=feedforward,
             degree=degree, scheme=scheme, terminal="free",
@@ -290,6 +298,7 @@ class MPC(Controller):
         self._next = 0
         self._prev = None
         self._prev_solution = None
+        self._prev_k = 0
         self.solves = []
         self.plans = []
         self.plan_index = []
@@ -340,13 +349,19 @@ class MPC(Controller):
                 start = {"x": start["x"]}
         # RTI: one SQP step from the shifted previous solution; the first plan is solved to tol
         solver = self._rti if (self._rti is not None and start is not None) else pr
-        sol = solver.solve(
-            x0, ref, t0=t, x_final=self._terminal_reference(t),
-            terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
-        )
+        k1 = min(k + self._n_applied, self._n)
+        try:
+            sol = solver.solve(
+                x0, ref, t0=t, x_final=self._terminal_reference(t),
+                terminal_weights=self.terminal_weights, input_limit=self.input_limit, start=start,
+            )
+        except SolverError as exc:
+            if not self._continue_plan(k, k1, t, x0, exc):
+                raise
+            return
         self._prev = sol.raw
         self._prev_solution = sol
-        k1 = min(k + self._n_applied, self._n)
+        self._prev_k = k
         n_used = -(-(k1 - k) // self._per)  # intervals of the plan applied (the first, for t_a < h)
         u = self._uff[k:k1] + sample_plan(self.transcription, sol.control[:n_used], self._per)[: k1 - k]
         if self.input_limit is not None:  # the bound holds at the collocation points; keep it at every sample
@@ -362,6 +377,27 @@ class MPC(Controller):
         self._keep_plan(sol)
         self.solves.append(rec)
         self._next = k1
+
+    def _continue_plan(self, k: int, k1: int, t: float, x0, exc: SolverError) -> bool:
+        """``replan_fallback``: samples k..k1-1 from the last solved plan (made at sample
+        ``_prev_k``), if it covers them; False if it does not (the caller raises ``exc``)."""
+        sol = self._prev_solution
+        if not self.replan_fallback or sol is None or (k - self._prev_k) % self._per:
+            return False
+        j0 = (k - self._prev_k) // self._per  # the window's first interval in that plan
+        n_used = -(-(k1 - k) // self._per)
+        if j0 + n_used > sol.control.shape[0]:
+            return False
+        u = self._uff[k:k1] + sample_plan(self.transcription, sol.control[j0:j0 + n_used], self._per)[: k1 - k]
+        if self.input_limit is not None:
+            u = np.clip(u, -self.input_limit, self.input_limit)
+        self._table[k:k1, 0] = u
+        self._prev = None  # the next re-plan starts cold: the warm start's shift assumes one t_a
+        self.solves.append({"t": float(t), "wall_time": 0.0, "iterations": 0, "status": exc.status,
+                            "objective": float("nan"), "warm": False, "k": int(k),
+                            "x0": tuple(float(v) for v in x0), "replan_fallback": True})
+        self._next = k1
+        return True
 
     def _keep_plan(self, sol) -> None:
         """Keep this solve's planned force and mesh states if its index is a multiple of the thinning."""
@@ -484,6 +520,7 @@ class MPC(Controller):
             "rti_hessian": self.rti_hessian if self.mode == "rti" else None,
             "rti_qp_solver": self.rti_qp_solver if self.mode == "rti" else None,
             "rti_fallbacks": sum(1 for s in self.solves if s.get("fallback")),
+            "replan_fallbacks": sum(1 for s in self.solves if s.get("replan_fallback")),
             "transcription": asdict(self.transcription),
             "n_solves": len(self.solves),
             "solve_wall_time": {

@@ -271,3 +271,40 @@ def test_every_solver_equals_ipopt_on_the_shared_transcription(solver, terminal,
     assert np.all(np.abs(b.x_mesh - a.x_mesh).max(axis=0) <= 1e-6 * np.abs(a.x_mesh).max(axis=0))
     # the multipliers (costates, Eq. 19-22) too: measured 1e-15 (fatrop), 3e-8 (sqp) relative
     assert np.abs(b.costate - a.costate).max() <= 1e-6 * np.abs(a.costate).max()
+
+
+def test_a_failed_replan_applies_the_last_plans_continuation(short, monkeypatch):
+    """The 3rd re-plan (t_a = 0.1 s, t_p = 1 s) fails: by default its 0.1-s window gets the
+    2nd plan's forces for those samples (that plan reaches 0.9 s further), the next re-plan starts
+    cold, and the run ends; with ``replan_fallback=False`` the failure ends the run."""
+    from graspsim.controllers import transcription
+    from graspsim.controllers.transcription import sample_plan
+
+    real = transcription.CollocationProblem.solve
+    calls, sols = [0], []
+
+    def failing_third(self, *a, **k):
+        calls[0] += 1
+        if calls[0] == 3:
+            raise SolverError("fatrop", "Maximum_Iterations_Exceeded", "forced by the test")
+        sol = real(self, *a, **k)
+        sols.append(sol)
+        return sol
+
+    monkeypatch.setattr(transcription.CollocationProblem, "solve", failing_third)
+    with pytest.raises(SolverError, match="forced"):
+        run(make("mpc", applied_horizon=0.1, replan_fallback=False), short)
+    calls[0], sols[:] = 0, []
+    c = make("mpc", applied_horizon=0.1)
+    r = run(c, short)
+    info = c.info()
+    assert info["replan_fallbacks"] == 1 and info["n_solves"] == round(short.reference_spec.t_final / 0.1)
+    rec = c.solves[2]
+    assert rec["replan_fallback"] and rec["status"] == "Maximum_Iterations_Exceeded"
+    assert c.solves[3]["warm"] is False and c.solves[4]["warm"] is True
+    # the window of the failed re-plan: samples k..k+n-1 of the 2nd plan, made n samples before
+    n, k = c._n_applied, rec["k"]
+    per = c._per
+    want = c._uff[k:k + n] + sample_plan(c.transcription, sols[1].control[n // per: 2 * n // per], per)
+    np.testing.assert_array_equal(r.u_cmd[k:k + n], want)
+    assert np.isfinite(r.cost.total)
