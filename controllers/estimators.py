@@ -146,8 +146,33 @@ def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak])
 
 
-class ExtendedKalmanFilter:
+class _Filter:
+    """correct / predict / update of a filter whose arrays are ``params`` and ``state``: the same
+    functions the closed loop's law calls (``_correct``, ``_predict``); its estimate is ``state[:nx]``."""
+
+    nx = 2
+    _correct = _predict = None  # the filter's register_jitable functions, set by each subclass
+
+    def correct(self, y1: float) -> np.ndarray:
+        """Measurement update with the position ``y1`` [m]; returns x_hat_{k|k} (nx,)."""
+        type(self)._correct(self.params, self.state, float(y1))
+        return self.state[: self.nx].copy()
+
+    def predict(self, u: float) -> None:
+        """Time update under the commanded force ``u`` [N] held over one sample."""
+        type(self)._predict(self.params, self.state, float(u))
+
+    def update(self, y1: float, u: float) -> np.ndarray:
+        """correct(y1) then predict(u); returns the filtered estimate x_hat_{k|k} (nx,)."""
+        x = self.correct(y1)
+        self.predict(u)
+        return x
+
+
+class ExtendedKalmanFilter(_Filter):
     """EKF of (x1, x2) from the position: ``reset(x0, P0)``, then ``update(y1, u)`` each sample."""
+
+    _correct, _predict = staticmethod(ekf_correct), staticmethod(ekf_predict)
 
     def __init__(self, scenario, settings: EKFSettings = EKFSettings()) -> None:
         self.settings = settings
@@ -161,21 +186,6 @@ class ExtendedKalmanFilter:
             P0 = np.diag(np.square(self.settings.initial_std))
         P0 = np.asarray(P0, float)
         self.state[:] = (x0[0], x0[1], P0[0, 0], 0.5 * (P0[0, 1] + P0[1, 0]), P0[1, 1])
-
-    def correct(self, y1: float) -> np.ndarray:
-        """Measurement update with the position ``y1`` [m]; returns x_hat_{k|k} (2,)."""
-        ekf_correct(self.params, self.state, float(y1))
-        return self.state[:2].copy()
-
-    def predict(self, u: float) -> None:
-        """Time update under the commanded force ``u`` [N] held over one sample."""
-        ekf_predict(self.params, self.state, float(u))
-
-    def update(self, y1: float, u: float) -> np.ndarray:
-        """correct(y1) then predict(u); returns the filtered estimate x_hat_{k|k} (2,)."""
-        x = self.correct(y1)
-        self.predict(u)
-        return x
 
     @property
     def covariance(self) -> np.ndarray:
@@ -352,26 +362,16 @@ def ekf_n_initial_state(settings: EKFSettings, nx: int, x0=None) -> np.ndarray:
     return state
 
 
-class ExtendedKalmanFilterN:
+class ExtendedKalmanFilterN(_Filter):
     """The n-state EKF of ``scenario``'s belief: ``update(y1, u)`` each sample (like :class:`ExtendedKalmanFilter`)."""
+
+    _correct, _predict = staticmethod(ekf_n_correct), staticmethod(ekf_n_predict)
 
     def __init__(self, scenario, settings: EKFSettings = EKFSettings()) -> None:
         self.settings = settings
         self.params = ekf_n_params(scenario, settings)
         self.nx = int(self.params[7])
         self.state = ekf_n_initial_state(settings, self.nx)
-
-    def correct(self, y1: float) -> np.ndarray:
-        ekf_n_correct(self.params, self.state, float(y1))
-        return self.state[: self.nx].copy()
-
-    def predict(self, u: float) -> None:
-        ekf_n_predict(self.params, self.state, float(u))
-
-    def update(self, y1: float, u: float) -> np.ndarray:
-        x = self.correct(y1)
-        self.predict(u)
-        return x
 
     @property
     def covariance(self) -> np.ndarray:

@@ -382,13 +382,14 @@ class MPC(Controller):
         """``replan_fallback``: samples k..k1-1 from the last solved plan (made at sample
         ``_prev_k``), if it covers them; False if it does not (the caller raises ``exc``)."""
         sol = self._prev_solution
-        if not self.replan_fallback or sol is None or (k - self._prev_k) % self._per:
+        if not self.replan_fallback or sol is None:
             return False
-        j0 = (k - self._prev_k) // self._per  # the window's first interval in that plan
-        n_used = -(-(k1 - k) // self._per)
+        j0, phase = divmod(k - self._prev_k, self._per)  # the window's interval and offset in that plan
+        n_used = -(-(phase + k1 - k) // self._per)
         if j0 + n_used > sol.control.shape[0]:
             return False
-        u = self._uff[k:k1] + sample_plan(self.transcription, sol.control[j0:j0 + n_used], self._per)[: k1 - k]
+        held = sample_plan(self.transcription, sol.control[j0:j0 + n_used], self._per)
+        u = self._uff[k:k1] + held[phase:phase + k1 - k]
         if self.input_limit is not None:
             u = np.clip(u, -self.input_limit, self.input_limit)
         self._table[k:k1, 0] = u

@@ -273,10 +273,11 @@ def test_every_solver_equals_ipopt_on_the_shared_transcription(solver, terminal,
     assert np.abs(b.costate - a.costate).max() <= 1e-6 * np.abs(a.costate).max()
 
 
-def test_a_failed_replan_applies_the_last_plans_continuation(short, monkeypatch):
-    """The 3rd re-plan (t_a = 0.1 s, t_p = 1 s) fails: by default its 0.1-s window gets the
-    2nd plan's forces for those samples (that plan reaches 0.9 s further), the next re-plan starts
-    cold, and the run ends; with ``replan_fallback=False`` the failure ends the run."""
+@pytest.mark.parametrize("t_a", [0.1, 0.005])
+def test_a_failed_replan_applies_the_last_plans_continuation(short, monkeypatch, t_a):
+    """The 3rd re-plan (t_p = 1 s; t_a = 0.1 s, 10 intervals, or 5 ms, inside an interval) fails:
+    by default its window gets the 2nd plan's forces for those samples (that plan reaches on), the
+    next re-plan starts cold, and the run ends; with ``replan_fallback=False`` the failure ends it."""
     from graspsim.controllers import transcription
     from graspsim.controllers.transcription import sample_plan
 
@@ -293,18 +294,20 @@ def test_a_failed_replan_applies_the_last_plans_continuation(short, monkeypatch)
 
     monkeypatch.setattr(transcription.CollocationProblem, "solve", failing_third)
     with pytest.raises(SolverError, match="forced"):
-        run(make("mpc", applied_horizon=0.1, replan_fallback=False), short)
+        run(make("mpc", applied_horizon=t_a, replan_fallback=False), short)
     calls[0], sols[:] = 0, []
-    c = make("mpc", applied_horizon=0.1)
+    c = make("mpc", applied_horizon=t_a)
     r = run(c, short)
     info = c.info()
-    assert info["replan_fallbacks"] == 1 and info["n_solves"] == round(short.reference_spec.t_final / 0.1)
+    assert info["replan_fallbacks"] == 1 and info["n_solves"] == round(short.reference_spec.t_final / t_a)
     rec = c.solves[2]
     assert rec["replan_fallback"] and rec["status"] == "Maximum_Iterations_Exceeded"
     assert c.solves[3]["warm"] is False and c.solves[4]["warm"] is True
-    # the window of the failed re-plan: samples k..k+n-1 of the 2nd plan, made n samples before
-    n, k = c._n_applied, rec["k"]
-    per = c._per
-    want = c._uff[k:k + n] + sample_plan(c.transcription, sols[1].control[n // per: 2 * n // per], per)
-    np.testing.assert_array_equal(r.u_cmd[k:k + n], want)
+    # the window of the failed re-plan: samples k..k+n-1 of the 2nd plan, made n samples before,
+    # that is `phase` samples into its interval j0
+    n, k, per = c._n_applied, rec["k"], c._per
+    j0, phase = divmod(k - c.solves[1]["k"], per)
+    held = sample_plan(c.transcription, sols[1].control[j0:j0 + -(-(phase + n) // per)], per)
+    np.testing.assert_array_equal(r.u_cmd[k:k + n], c._uff[k:k + n] + held[phase:phase + n])
+    assert (j0, phase) == divmod(n, per)  # one t_a after the 2nd plan: mid-interval for 5 ms
     assert np.isfinite(r.cost.total)
