@@ -371,7 +371,8 @@ class MPC(Controller):
         rec = {"t": float(t), "wall_time": st["wall_time"], "iterations": st["iterations"],
                "status": st["status"], "objective": sol.objective, "warm": start is not None,
                "k": int(k), "x0": tuple(float(v) for v in x0)}
-        for key in ("prepare_time", "feedback_time", "qp_time", "cpu_time", "qp_iterations", "qp", "fallback"):
+        for key in ("prepare_time", "feedback_time", "qp_time", "cpu_time", "qp_iterations", "qp", "fallback",
+                    "method", "sqp_failed"):
             if key in st:
                 rec[key] = st[key]
         self._keep_plan(sol)

@@ -28,8 +28,15 @@ from lo to hi on alpha and on beta, n x n scenarios (default 3 x 3, factors 0.5,
 expected error of a model within a factor 2); ``scenarios`` gives the (alpha, beta) factors
 explicitly instead. 1..50 scenarios.
 
-Solver: IPOPT (MUMPS) on the stacked NLP (S x 902 variables at t_p = 1 s, h = 10 ms), warm
-started from the previous solution shifted, as ``mpc``.
+Solver (``tree_solver``). The stacked NLP (S x 902 variables at t_p = 1 s, h = 10 ms) is laid
+out stage by stage (:class:`ScenarioTree`). A warm re-plan (``"sqp"``, the default) takes Newton
+SQP steps on it, each QP condensed per scenario and solved by a Riccati recursion over the tree
+(:mod:`graspsim.controllers.tree_sqp`), until the largest step is <= 1e-5 (scaled; quadratic
+convergence leaves the point within ~1e-12 of the optimum); if they do not converge, IPOPT
+(MUMPS) solves that re-plan from the same start. The first plan, cold, and ``"ipopt"`` are
+IPOPT's, warm started from the previous solution shifted, as ``mpc``. At S = 9 a warm solve
+takes ~4 Newton steps, ~10 ms, against ~110 ms for IPOPT (``graspsim bench``); the two give
+the same plans (``tests/test_tree_sqp.py``).
 """
 
 from __future__ import annotations
@@ -46,10 +53,12 @@ from graspsim.controllers.base import register
 from graspsim.controllers.estimators import EKFSettings
 from graspsim.controllers.feedforward import feedforward_force, sample_times
 from graspsim.controllers.mpc import MPC
+from graspsim.controllers.tree_sqp import TreeSQP
 from graspsim.controllers.transcription import TranscriptionOptions, _nlpsol, _status, problem
-from graspsim.errors import ConfigError, SolverError
+from graspsim.errors import ConfigError, SolverError, require_choice
 
 MAX_SCENARIOS = 50
+TREE_SOLVERS = ("sqp", "ipopt")
 _TREES: dict = {}
 """Built scenario trees by (models, weights, K, options, shared intervals), the :data:`_TREES_MAX` latest."""
 _TREES_MAX = 2
@@ -89,41 +98,199 @@ def scenario_grid(scale=(0.5, 2.0), points: int = 3, scenarios=None) -> list[tup
     return [pairs[i0]] + pairs[:i0] + pairs[i0 + 1:]
 
 
+class ScenarioWindows(tuple):
+    """Every scenario's :class:`~controllers.transcription.ReferenceWindow` over one horizon (scenario 1 first)."""
+
+
+class _TreeTable:
+    """Every scenario's reference table of a run; ``window(j, n)`` the :class:`ScenarioWindows` of intervals j.."""
+
+    def __init__(self, tables) -> None:
+        self.tables = list(tables)
+
+    def window(self, j: int, n_intervals: int) -> ScenarioWindows:
+        return ScenarioWindows(t.window(j, n_intervals) for t in self.tables)
+
+
 class ScenarioTree:
-    """The stacked NLP of S collocation problems with the shared first controls; ``solve`` as
-    :meth:`CollocationProblem.solve` (same arguments, returns scenario 1's solution)."""
+    """The stacked NLP of S collocation problems with the shared first controls.
+
+    Laid out stage by stage, as one multi-stage problem whose state is every scenario's state:
+    stage k holds (z_k^1..z_k^S; u_k^1..u_k^S; zc_k^1..zc_k^S) and the rows (continuity^1..S;
+    collocation^1..S; the initial state^1..S at k = 0; non-anticipativity u_k^s - u_k^1 = c_k^s,
+    s = 2..S, at the shared stages k < n_shared), x0 one parameter of all scenarios. So the tree
+    has the layout of a multi-stage problem (``_iZ``, ``_iU``, ``_iZC``, ``_igk``, ``_igc``,
+    ``initial_state_parameters``, ``stage_structure``; :meth:`arguments`, :meth:`solution` as a
+    :class:`~controllers.transcription.CollocationProblem`'s) with S nx states and S nu controls
+    per stage: the KKT matrix stays banded for IPOPT, and :attr:`perm_w`, :attr:`perm_g` give each
+    scenario's variables and rows in it.
+
+    ``solve`` as :meth:`CollocationProblem.solve` (same arguments, returns scenario 1's solution,
+    ``raw`` the whole tree's point). ``method``: ``"sqp"`` (default) takes Newton SQP steps
+    (:class:`~controllers.tree_sqp.TreeSQP`) from a warm start and falls back to IPOPT on the
+    stacked NLP if they do not converge; ``"ipopt"``: IPOPT (MUMPS) only. A cold solve (no start)
+    and a bounded input (``input_limit``) are IPOPT's.
+    """
 
     def __init__(self, problems, references, n_shared: int, options: TranscriptionOptions) -> None:
         self.problems, self.references = list(problems), list(references)
         self.fallback = True
         """On a tree that does not converge, plan on the nominal scenario alone (:meth:`_nominal`)
         instead of raising :class:`SolverError`; set per run from ``RobustMPC.tree_fallback``."""
+        self.method = "sqp"
         pr0 = self.problems[0]
         self.S = S = len(self.problems)
-        self.K, self.d, self.nu, self.nw, self.ng = pr0.K, pr0.d, pr0.nu, pr0.nw, pr0.ng
-        self.nx = getattr(pr0, "nx", 2)  # the model's state size (2: the exponential law)
-        self.n_internal = getattr(pr0, "n_internal", 0)  # internal states of the model (none)
-        self.n_shared = ns = min(int(n_shared), pr0.K)
-        self.np_ = int(pr0.nlp["p"].numel())
+        self.K, self.d = K, d = pr0.K, pr0.d
+        self.nx1, self.nu1 = nx, nu = pr0.nx, pr0.nu
+        self.nc1 = nc = nx * d
+        self.nw1, self.ng1 = pr0.nw, pr0.ng
+        self.n_internal = pr0.n_internal
+        self.n_shared = ns = min(int(n_shared), K)
         self.weights = np.full(S, 1.0 / S)
-        iu = pr0._iU[:ns].ravel()  # the shared control values, in each scenario's w
-        self._iu = iu
-        X = [ca.SX.sym(f"w{s}", self.nw) for s in range(S)]
-        P = [ca.SX.sym(f"p{s}", self.np_) for s in range(S)]
-        C = ca.SX.sym("na", (S - 1) * iu.size)
-        f, g = 0, []
-        for s, pr in enumerate(self.problems):
-            F = ca.Function("scenario", [pr.nlp["x"], pr.nlp["p"]], [pr.nlp["f"], pr.nlp["g"]])
-            fs, gs = F(X[s], P[s])
-            f += self.weights[s] * fs
-            g.append(gs)
-        for s in range(1, S):
-            g.append(X[s][iu.tolist()] - X[0][iu.tolist()] - C[(s - 1) * iu.size: s * iu.size])
-        nlp = {"x": ca.vertcat(*X), "p": ca.vertcat(*P, C), "f": f, "g": ca.vertcat(*g)}
-        self.n_g = int(nlp["g"].numel())
-        self.solver = _nlpsol(nlp, replace(options, solver="ipopt"), pr0.K, pr0.d, pr0.nu, self.n_g)
-        self.options = options
+        self.nw = S * pr0.nw
 
+        # ---- variables, stage by stage: every scenario's z_k, then u_k, then zc_k ----
+        per = S * (nx + nu + nc)
+        self.perm_w = pw = np.empty((S, pr0.nw), int)
+        """perm_w[s, i]: where variable i of scenario s's problem sits in the tree's w."""
+        self._iZ = np.empty((K + 1, S * nx), int)
+        self._iU = np.empty((K, S * nu), int)
+        self._iZC = np.empty((K, S * nc), int)
+        kk, kz = np.arange(K)[:, None], np.arange(K + 1)[:, None]
+        for s in range(S):
+            z = per * kz + s * nx + np.arange(nx)
+            u = per * kk + S * nx + s * nu + np.arange(nu)
+            c = per * kk + S * (nx + nu) + s * nc + np.arange(nc)
+            pw[s][pr0._iZ], pw[s][pr0._iU], pw[s][pr0._iZC] = z, u, c
+            self._iZ[:, s * nx:(s + 1) * nx], self._iU[:, s * nu:(s + 1) * nu] = z, u
+            self._iZC[:, s * nc:(s + 1) * nc] = c
+
+        # ---- rows, stage by stage ----
+        n_end = pr0.ng - (K * (nx + nc) + nx)  # a fixed end's rows (Eq. 18), per scenario
+        sizes = [S * (nx + nc) + (S * nx if k == 0 else 0) + ((S - 1) * nu if k < ns else 0) for k in range(K)]
+        off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.ng = int(off[-1] + S * n_end)
+        self.perm_g = pg = np.empty((S, pr0.ng), int)
+        self._igk = np.empty((K, S * nx), int)
+        self._igc = np.empty((K, S * nc), int)
+        self._ina = np.empty((ns, S - 1, nu), int)  # the non-anticipativity rows
+        for s in range(S):
+            cont = off[:-1, None] + s * nx + np.arange(nx)
+            coll = off[:-1, None] + S * nx + s * nc + np.arange(nc)
+            pg[s][pr0._igk], pg[s][pr0._igc] = cont, coll
+            pg[s][pr0._ig0] = S * (nx + nc) + s * nx + np.arange(nx)
+            pg[s][pr0.ng - n_end:] = off[-1] + s * n_end + np.arange(n_end)
+            self._igk[:, s * nx:(s + 1) * nx], self._igc[:, s * nc:(s + 1) * nc] = cont, coll
+        for k in range(ns):
+            first = off[k] + S * (nx + nc) + (S * nx if k == 0 else 0)
+            self._ina[k] = first + np.arange((S - 1) * nu).reshape(S - 1, nu)
+        assert np.unique(np.concatenate([pg.ravel(), self._ina.ravel()])).size == self.ng
+
+        # ---- the NLP: each scenario's on its slice of w, x0 shared ----
+        self.np1 = np1 = int(pr0.nlp["p"].numel())
+        sl = pr0.initial_state_parameters
+        if (sl.start, sl.stop) != (0, nx):
+            raise ValueError("ScenarioTree: x0 must lead each problem's parameters")
+        W = ca.SX.sym("w", self.nw)
+        X0 = ca.SX.sym("x0", nx)
+        P = [ca.SX.sym(f"p{s}", np1 - nx) for s in range(S)]
+        C = ca.SX.sym("na", (S - 1) * ns * nu)
+        funcs: dict = {}
+        f, rows = 0, [None] * self.ng
+        for s, pr in enumerate(self.problems):
+            F = funcs.get(id(pr.nlp))
+            if F is None:
+                F = funcs[id(pr.nlp)] = ca.Function("scenario", [pr.nlp["x"], pr.nlp["p"]], [pr.nlp["f"], pr.nlp["g"]])
+            fs, gs = F(W[pw[s].tolist()], ca.vertcat(X0, P[s]))
+            f += self.weights[s] * fs
+            for i, e in zip(pg[s], ca.vertsplit(gs)):
+                rows[i] = e
+        iu = pr0._iU[:ns]  # (ns, nu): the shared control values in a scenario's w
+        for s in range(1, S):
+            for k in range(ns):
+                for j in range(nu):
+                    rows[self._ina[k, s - 1, j]] = (W[pw[s][iu[k, j]]] - W[pw[0][iu[k, j]]]
+                                                    - C[((s - 1) * ns + k) * nu + j])
+        self.nlp = {"x": W, "p": ca.vertcat(X0, *P, C), "f": f, "g": ca.vertcat(*rows)}
+        self.initial_state_parameters = slice(0, nx)
+        self.stage_structure = {"N": K, "nx": [S * nx] * (K + 1), "nu": [S * (nu + nc)] * K + [0],
+                                "ng": [s - S * nx for s in sizes] + [S * n_end]}
+        """Stage sizes for HPIPM on the uncondensed QP (continuity rows first, then the stage's others)."""
+        self.n_g = self.ng
+        self.solver = _nlpsol(self.nlp, replace(options, solver="ipopt"), K, d, nu, self.ng)
+        self.options = options
+        self._sqp = None
+
+    # ------------------------------------------------------------------ layout helpers
+    def _part(self, start: dict | None, s: int) -> dict | None:
+        """Scenario s's part of a tree point (``x``, ``lam_g``, ``lam_x``)."""
+        if start is None:
+            return None
+        out = {"x": start["x"][self.perm_w[s]]}
+        if "lam_g" in start:
+            out["lam_g"] = start["lam_g"][self.perm_g[s]]
+        if "lam_x" in start:
+            out["lam_x"] = start["lam_x"][self.perm_w[s]]
+        return out
+
+    def reference_table(self, reference, n_mesh: int, offset: float = 0.0) -> _TreeTable:
+        """Every scenario's reference table (:meth:`CollocationProblem.reference_table`) over its own
+        reference (u_r, u_ff of its model); ``reference``, the belief's, is not used."""
+        return _TreeTable(pr.reference_table(rf, n_mesh, offset) for pr, rf in zip(self.problems, self.references))
+
+    def reference_samples(self, reference, t0: float) -> ScenarioWindows:
+        return ScenarioWindows(pr.reference_samples(rf, t0) for pr, rf in zip(self.problems, self.references))
+
+    def shift(self, raw: dict, n: int) -> dict:
+        """Every scenario's primal/dual start shifted by ``n`` intervals (:meth:`CollocationProblem.shift`);
+        the non-anticipativity multipliers too (the last shared stage's repeated)."""
+        out = {key: raw[key].copy() for key in raw}
+        for s, pr in enumerate(self.problems):
+            sh = pr.shift(self._part(raw, s), n)
+            out["x"][self.perm_w[s]] = sh["x"]
+            if "lam_x" in sh:
+                out["lam_x"][self.perm_w[s]] = sh["lam_x"]
+            if "lam_g" in sh:
+                out["lam_g"][self.perm_g[s]] = sh["lam_g"]
+        if "lam_g" in raw and self.n_shared and self.S > 1:
+            lam = raw["lam_g"][self._ina]
+            out["lam_g"][self._ina] = lam[np.minimum(np.arange(self.n_shared) + n, self.n_shared - 1)]
+        return out
+
+    def arguments(self, x0, ref, *, x_final=(0.0, 0.0), terminal_weights=(0.0, 0.0),
+                  input_limit: float | None = None, start: dict | None = None) -> dict:
+        """The stacked NLP's inputs (p, lbx, ubx, lbg, ubg, x0, lam_x0, lam_g0) from every scenario's
+        (:meth:`CollocationProblem.arguments` on its window of ``ref``, a :class:`ScenarioWindows`)."""
+        S, nx, ns = self.S, self.nx1, self.n_shared
+        parts = [pr.arguments(x0, w, x_final=x_final, terminal_weights=terminal_weights, input_limit=input_limit,
+                              start=self._part(start, s)) for s, (pr, w) in enumerate(zip(self.problems, ref))]
+        offs = []
+        for s in range(1, S):  # the shared force: delta_s - delta_1 = u_ff,1 - u_ff,s
+            du = ((ref[0].points[:ns, :, 3] - ref[s].points[:ns, :, 3]) if self.options.feedforward
+                  else np.zeros((ns, self.d)))
+            offs.append(du if self.nu1 == self.d else du @ self.problems[0].B[1:, None])
+        p = np.concatenate([parts[0]["p"][:nx]] + [a["p"][nx:] for a in parts] + [o.ravel() for o in offs])
+        out = {"p": p, "lbg": 0.0, "ubg": 0.0}
+        for key, n, perm in (("x0", self.nw1, self.perm_w), ("lbx", self.nw1, self.perm_w),
+                             ("ubx", self.nw1, self.perm_w), ("lam_x0", self.nw1, self.perm_w),
+                             ("lam_g0", self.ng1, self.perm_g)):
+            v = np.zeros(self.nw if perm is self.perm_w else self.ng)
+            for s, a in enumerate(parts):
+                v[perm[s]] = np.broadcast_to(np.asarray(a[key], float), (n,))
+            out[key] = v
+        if start is not None and "lam_g" in start and S > 1:
+            out["lam_g0"][self._ina] = start["lam_g"][self._ina]
+        return out
+
+    def solution(self, x, lam_g, lam_x, f: float, ref, t0: float, stats: dict):
+        """Scenario 1's :class:`CollocationSolution` (its plan is the applied one); ``raw`` the tree's point."""
+        x, lam_g, lam_x = (np.asarray(v, float).ravel() for v in (x, lam_g, lam_x))
+        p0 = self.perm_w[0]
+        sol = self.problems[0].solution(x[p0], lam_g[self.perm_g[0]], lam_x[p0], f, ref[0], t0, stats)
+        sol.raw = {"x": x, "lam_g": lam_g, "lam_x": lam_x}
+        return sol
+
+    # ------------------------------------------------------------------ solve
     def _nominal(self, x0, ref, t0, x_final, terminal_weights, input_limit, tree_stats):
         """Scenario 1's problem alone (``mpc``'s plan on the nominal model), cold: the re-plan of a
         tree that did not converge. Its ``raw`` is None, so the next re-plan starts the tree cold."""
@@ -135,65 +302,40 @@ class ScenarioTree:
         sol.raw = None
         return sol
 
-    def _split(self, v: np.ndarray, n: int, s: int) -> np.ndarray:
-        return v[s * n:(s + 1) * n]
-
-    def shift(self, raw: dict, n: int) -> dict:
-        """Every scenario's primal/dual start shifted by ``n`` intervals (:meth:`CollocationProblem.shift`)."""
-        out = {key: raw[key].copy() for key in raw}
-        for s, pr in enumerate(self.problems):
-            part = {"x": self._split(raw["x"], self.nw, s), "lam_x": self._split(raw["lam_x"], self.nw, s),
-                    "lam_g": self._split(raw["lam_g"], self.ng, s)}
-            sh = pr.shift(part, n)
-            out["x"][s * self.nw:(s + 1) * self.nw] = sh["x"]
-            out["lam_x"][s * self.nw:(s + 1) * self.nw] = sh["lam_x"]
-            out["lam_g"][s * self.ng:(s + 1) * self.ng] = sh["lam_g"]
-        return out
+    def sqp(self) -> TreeSQP:
+        """The tree's :class:`~controllers.tree_sqp.TreeSQP` (Newton steps, tree Riccati), built on first use."""
+        if self._sqp is None:
+            self._sqp = TreeSQP(self)
+        return self._sqp
 
     def solve(self, x0, ref, *, t0=0.0, x_final=(0.0, 0.0), terminal_weights=(0.0, 0.0),
               input_limit=None, start=None):
-        """Solve the tree from x0 at t0; ``ref`` (the belief's window) is not used: each scenario
-        samples its own reference (u_r, u_ff of its model) at t0."""
-        ff = self.options.feedforward
-        refs, args = [], []
-        for s, (pr, rf) in enumerate(zip(self.problems, self.references)):
-            w = pr.reference_samples(rf, t0)
-            st = None
-            if start is not None:
-                st = {"x": self._split(start["x"], self.nw, s)}
-                if "lam_g" in start:
-                    st["lam_g"] = self._split(start["lam_g"], self.ng, s)
-                    st["lam_x"] = self._split(start["lam_x"], self.nw, s)
-            refs.append(w)
-            args.append(pr.arguments(x0, w, x_final=x_final, terminal_weights=terminal_weights,
-                                     input_limit=input_limit, start=st))
-        ns = self.n_shared
-        offs = []
-        for s in range(1, self.S):
-            du = (refs[0].points[:ns, :, 3] - refs[s].points[:ns, :, 3]) if ff else np.zeros((ns, self.d))
-            offs.append(du if self.nu == self.d else du @ self.problems[0].B[1:, None])
-        cat = lambda key: np.concatenate([np.broadcast_to(np.asarray(a[key], float), (n,)).ravel()
-                                          for a, n in zip(args, [self.nw] * self.S)])
-        p = np.concatenate([a["p"] for a in args] + [o.ravel() for o in offs])
-        lam_g0 = np.concatenate([np.broadcast_to(np.asarray(a["lam_g0"], float), (self.ng,)) for a in args]
-                                + [np.zeros(self.n_g - self.S * self.ng)])
-        if start is not None and "lam_g" in start:
-            lam_g0[self.S * self.ng:] = start["lam_g"][self.S * self.ng:]
+        """Solve the tree from x0 at t0 over ``ref`` (a :class:`ScenarioWindows`; a single window
+        is the belief's, and each scenario samples its own reference at t0 instead)."""
+        if not isinstance(ref, ScenarioWindows):
+            ref = self.reference_samples(None, t0)
+        kw = {"x_final": x_final, "terminal_weights": terminal_weights, "input_limit": input_limit}
         w0 = _time.perf_counter()
-        res = self.solver(x0=cat("x0"), p=p, lbx=cat("lbx"), ubx=cat("ubx"), lbg=0.0, ubg=0.0,
-                          lam_x0=cat("lam_x0"), lam_g0=lam_g0)
+        args = self.arguments(x0, ref, start=start, **kw)
+        sqp_tried = start is not None and self.method == "sqp" and "lam_g" in start and input_limit is None
+        if sqp_tried:
+            sol = self.sqp().solve(args, ref, t0)
+            if sol is not None:
+                sol.stats["wall_time"] = _time.perf_counter() - w0  # the whole re-plan, arguments included
+                return sol
+        res = self.solver(**args)
         wall = _time.perf_counter() - w0
         st = self.solver.stats()
         stats = {"status": _status("ipopt", st), "success": bool(st["success"]),
-                 "iterations": int(st["iter_count"]), "wall_time": wall, "scenarios": self.S}
+                 "iterations": int(st["iter_count"]), "wall_time": wall, "scenarios": self.S, "method": "ipopt"}
+        if sqp_tried:
+            stats["sqp_failed"] = True
         if not st["success"]:
             if not self.fallback:
                 raise SolverError("ipopt", stats["status"], f"after {stats['iterations']} iterations (scenario tree)")
-            return self._nominal(x0, refs[0], t0, x_final, terminal_weights, input_limit, stats)
+            return self._nominal(x0, ref[0], t0, x_final, terminal_weights, input_limit, stats)
         x, lg, lx = (np.asarray(res[k], float).ravel() for k in ("x", "lam_g", "lam_x"))
-        sol = self.problems[0].solution(x[:self.nw], lg[:self.ng], lx[:self.nw], float(res["f"]), refs[0], t0, stats)
-        sol.raw = {"x": x, "lam_g": lg, "lam_x": lx}
-        return sol
+        return self.solution(x, lg, lx, float(res["f"]), ref, t0, stats)
 
 
 @register("mpc-robust")
@@ -208,6 +350,9 @@ class RobustMPC(MPC):
             scenario alone (``mpc``'s problem, counted in ``info()["tree_fallbacks"]``) instead of
             ending the run with a SolverError. With noisy state estimates the stacked NLP can stall
             (IPOPT: Search_Direction_Becomes_Too_Small) short of tol = 1e-10.
+        tree_solver: ``"sqp"`` (default): a warm re-plan takes Gauss-Newton SQP steps on the tree's
+            condensed QP (HPIPM) until the step is below 1e-9 (scaled), IPOPT if they do not converge;
+            ``"ipopt"``: IPOPT on the stacked NLP at every re-plan (:class:`ScenarioTree`).
         Every other option is :class:`~controllers.mpc.MPC`'s (solver: IPOPT on the stacked NLP).
     """
 
@@ -217,8 +362,10 @@ class RobustMPC(MPC):
                  input_limit: float | None = None, terminal_weights: tuple[float, float] = (0.0, 0.0),
                  estimator: str = "ekf", ekf: EKFSettings = EKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
                  scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500,
-                 tree_fallback: bool = True) -> None:
+                 tree_fallback: bool = True, tree_solver: str = "sqp") -> None:
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
+        require_choice("tree_solver", tree_solver, TREE_SOLVERS)
+        self.tree_solver = tree_solver
         if not isinstance(tree_fallback, bool):
             raise ConfigError("tree_fallback", tree_fallback, "allowed: true or false")
         self.tree_fallback = tree_fallback
@@ -253,8 +400,10 @@ class RobustMPC(MPC):
             trees[opts] = _TREES[key]
             trees[opts].references = refs  # the task's reference of this run, u_r and u_ff of each model
             trees[opts].fallback = self.tree_fallback
+            trees[opts].method = self.tree_solver
         self._problem = trees[self.transcription]
         self._problem_cold = trees[self._cold]
+        self._ref_tables = {0: self._problem.reference_table(None, self._n_mesh)}  # every scenario's windows
         if self.transcription.feedforward:  # the applied force is scenario 1's u_ff + delta
             t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
             self._uff = feedforward_force(refs[0], t_mid)
@@ -266,6 +415,7 @@ class RobustMPC(MPC):
         out = super().info()
         out.update({"scenarios": [list(p) for p in self.grid], "scenario_scale": list(self.scenario_scale),
                     "scenario_points": self.scenario_points, "n_shared_intervals": max(1, self.n_applied_intervals),
-                    "tree_fallback": self.tree_fallback,
+                    "tree_fallback": self.tree_fallback, "tree_solver": self.tree_solver,
+                    "sqp_solves": sum(1 for s in self.solves if s.get("method") == "sqp"),
                     "tree_fallbacks": sum(1 for s in self.solves if s.get("fallback"))})
         return out

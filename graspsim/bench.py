@@ -183,8 +183,9 @@ def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, r
     re-plans every ``adaptive_horizon`` on the joint EKF's estimate (median of the warm NLP solves;
     ``per_replan_ms``: the whole re-plan, binding the new model, its reference window and
     feedforward included, mean over the run). ``mpc-robust`` (3 x 3 factors 0.5..2 of the model's
-    alpha, beta; IPOPT on the stacked NLP) re-plans every ``robust_horizon`` over the reference
-    ``robust_reference`` (None: the scenario's; the solve's size is the horizon's, not the run's).
+    alpha, beta; Newton SQP on the tree, and IPOPT on the stacked NLP for comparison) re-plans every
+    ``robust_horizon`` over the reference ``robust_reference`` (None: the scenario's; the solve's
+    size is the horizon's, not the run's); a warm solve's time is the whole re-plan's solve call.
     """
     sc = replace(scenario.with_noise(5.0, 5.0, seed=0), tissue=replace(scenario.tissue, alpha=60.0),
                  model=replace(scenario.tissue, alpha=25.0))
@@ -203,19 +204,23 @@ def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, r
         "per_replan_ms": 1e3 * wall / max(1, len(ad.solves)), "n_solves": len(ad.solves),
         "applied_horizon_s": adaptive_horizon, "run_wall_s": wall}
     rsc = sc if robust_reference is None else replace(sc, reference_spec=robust_reference)
-    rb = make("mpc-robust", applied_horizon=robust_horizon)
-    rb.reset(rsc.for_controllers())  # builds the stacked NLPs outside the timed run
-    t0 = time.perf_counter()
-    try:
-        run(rb, rsc, backend="ode")
-    except Exception as exc:
-        raise BenchFailed("mpc-robust", f"{type(exc).__name__}: {exc}") from exc
-    walls = np.array([s["wall_time"] for s in rb.solves if s.get("warm")]) * 1e3
-    out["mpc_robust_solve_ms"] = {
-        "median": float(np.median(walls)) if walls.size else float("nan"),
-        "p99": float(np.percentile(walls, 99)) if walls.size else float("nan"),
-        "n_solves": len(rb.solves), "scenarios": len(rb.grid), "applied_horizon_s": robust_horizon,
-        "t_final_s": rsc.reference_spec.t_final, "run_wall_s": time.perf_counter() - t0, "solver": "ipopt"}
+    for key, tree_solver in (("mpc_robust_solve_ms", "sqp"), ("mpc_robust_ipopt_solve_ms", "ipopt")):
+        rb = make("mpc-robust", applied_horizon=robust_horizon, tree_solver=tree_solver)
+        rb.reset(rsc.for_controllers())  # builds the stacked NLPs outside the timed run
+        t0 = time.perf_counter()
+        try:
+            run(rb, rsc, backend="ode")
+        except Exception as exc:
+            raise BenchFailed("mpc-robust", f"{type(exc).__name__}: {exc}") from exc
+        warm = [s for s in rb.solves if s.get("warm")]
+        walls = np.array([s["wall_time"] for s in warm]) * 1e3
+        out[key] = {
+            "median": float(np.median(walls)) if walls.size else float("nan"),
+            "p99": float(np.percentile(walls, 99)) if walls.size else float("nan"),
+            "iterations_median": float(np.median([s["iterations"] for s in warm])) if warm else float("nan"),
+            "n_solves": len(rb.solves), "scenarios": len(rb.grid), "applied_horizon_s": robust_horizon,
+            "t_final_s": rsc.reference_spec.t_final, "run_wall_s": time.perf_counter() - t0,
+            "solver": tree_solver, "sqp_solves": rb.info()["sqp_solves"]}
     return out
 
 

@@ -29,8 +29,9 @@ MODEL = TissueParams(alpha=25.0)
 def test_robust_with_equal_scenarios_is_mpc():
     """Three scenarios equal to the belief: the tree is three copies of mpc's NLP, one optimum.
 
-    Both solved by IPOPT to tol = 1e-10 on the scaled problem (objective J/rho ~ 1): J to 1e-9
-    relative, the plans' forces to 1e-7 N (measured: 2e-13, 1e-10 N). At 5 %/5 % noise, so the
+    mpc by IPOPT to tol = 1e-10 on the scaled problem (objective J/rho ~ 1), the tree's warm
+    re-plans by Newton SQP (step <= 1e-5, quadratic convergence): J to 1e-9 relative, the plans'
+    forces to 1e-7 N (measured: 2e-13, 1e-10 N with IPOPT on the tree). At 5 %/5 % noise, so the
     re-plans start from the EKF's noisy estimates, re-planning every 0.1 s (10 shared intervals).
     """
     sc = Scenario(reference_spec=SHORT).with_noise(5.0, 5.0, seed=1)
@@ -42,6 +43,7 @@ def test_robust_with_equal_scenarios_is_mpc():
     assert len(a.plans) == len(b.plans) == 20
     assert max(float(np.max(np.abs(p - q))) for p, q in zip(a.plans, b.plans)) <= 1e-7
     assert b.info()["scenarios"] == [[1.0, 1.0]] * 3
+    assert b.info()["sqp_solves"] == 19  # every warm re-plan
 
 
 def test_robust_grid_and_bad_input():

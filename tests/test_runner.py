@@ -36,15 +36,13 @@ def test_compiled_loop_equals_plain_loop(name, backend, short):
     measured 2.3e-12 of max|x|, so its bound is 1e-10 of the scale (1e-11 m here), far below any
     physical effect and still a test that a different law on either path would fail.
     """
-    # mpc-robust's scenario tree is solved by IPOPT to tol 1e-10 on the scaled problem; inputs that
-    # differ at round-off can take the tree another iteration, so its plans agree to that
-    # tolerance, not to round-off (measured 1.8e-11 of max|x| on MuJoCo): its bound is 1e-10.
+    # mpc-robust's first plan is IPOPT's (tol 1e-10 on the scaled problem), its warm re-plans Newton
+    # SQP's (step <= 1e-5); inputs that differ at round-off can take either another iteration, so its
+    # plans agree to that tolerance, not to round-off: its bound is 1e-10 (measured 1.7e-15 of
+    # max|x| at 5 %/5 % on both backends; with IPOPT at every re-plan the two paths parted by 0.4 m
+    # at 5 %/5 %, an ill-conditioned stacked NLP, and were compared at 1 %/1 %).
     rel = 1e-10 if name in ("mpc_rti", "mpc-robust") else 1e-12
-    # mpc-robust's 3 x 3 scenario tree is ill-conditioned at 5 %/5 % on this grasp: inputs that
-    # differ at round-off take IPOPT to different points of it (the two paths part by 0.4 m, with
-    # or without the nominal fallback: a known limitation, issue 10), so its two paths are
-    # compared at 1 %/1 % (measured 6e-14 of max|x|).
-    sc = short.with_noise(*((1.0, 1.0) if name == "mpc-robust" else (5.0, 5.0)), seed=11)
+    sc = short.with_noise(5.0, 5.0, seed=11)
     fast = run(make(name), sc, backend=backend, fast=True)
     plain = run(make(name), sc, backend=backend, fast=False)
     assert (fast.path, plain.path) == ("fast", "plain") and fast.backend == plain.backend == backend
