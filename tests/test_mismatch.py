@@ -426,3 +426,47 @@ def test_known_model_bad_value_is_named(text):
     with pytest.raises(ConfigError) as e:
         parse_spec(text)
     assert "model=" in str(e.value) and "model=truth" in str(e.value)
+
+
+# ------------------------------------------------------------------ issue 10 Sec. 4: learners against the known model
+def test_learning_goal_counts_by_hand():
+    """Three cells, J by hand: the ratio to F@model=truth, within 10 %, and beating the nominal F
+    only where F loses more than 10 % (or diverged)."""
+    inf = math.inf
+    cells = [
+        {"alpha_scale": 1.0, "beta_scale": 1.0, "mean": {"mpc": 1.05, "mpc@model=truth": 1.0, "mpc-adaptive": 1.08}},
+        {"alpha_scale": 2.0, "beta_scale": 1.0, "mean": {"mpc": 3.0, "mpc@model=truth": 1.0, "mpc-adaptive": 1.5}},
+        {"alpha_scale": 0.5, "beta_scale": 1.0, "mean": {"mpc": inf, "mpc@model=truth": 2.0, "mpc-adaptive": 2.1}},
+    ]
+    names = ["mpc", "mpc@model=truth", "mpc-adaptive", "pid"]
+    for c in cells:
+        c["mean"]["pid"] = 1.0
+    g = mismatch.learning_goal(cells, names)
+    assert list(g) == ["mpc-adaptive"]  # pid learns nothing; mpc@model=truth is a baseline
+    e = g["mpc-adaptive"]
+    assert (e["known"], e["nominal"], e["cells"]) == ("mpc@model=truth", "mpc", 3)
+    assert [r["ratio"] for r in e["ratios"]] == [1.08, 1.5, 1.05]
+    assert e["within"] == 2 and e["failed_cells"] == [[2.0, 1.0]]
+    assert e["max_ratio"] == 1.5 and e["worst_cell"] == [2.0, 1.0]
+    assert e["nominal_loses"] == 2 and e["beats_nominal"] == 2 and e["not_beaten_cells"] == []
+    assert mismatch.family("mpc-robust@applied_horizon=0.1") == "mpc" and mismatch.family("fldb") is None
+
+
+def test_tiny_mismatch_map_reports_the_learning_goal(tmp_path, capsys):
+    """fldb-adaptive beside fldb and fldb@model=truth on 2 x 1 cells: results.json's learning_measured
+    equals the ratio of the cells' mean J, the report prints it, and the ratio figure is written."""
+    from graspsim.cli import main
+
+    out = tmp_path / "learn"
+    argv = ["mismatch", "--alpha-scale", "0.5,2", "--beta-scale", "1", "--seeds", "2",
+            "--controllers", "fldb,fldb-adaptive,fldb@model=truth", "--sample-period", "1e-3", "--t-final", "12",
+            "--workers", "1", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    assert (out / "mismatch_learning_measured.png").is_file()
+    res = json.loads((out / "results.json").read_text())
+    g = res["learning_measured"]["fldb-adaptive"]
+    for row, cell in zip(g["ratios"], res["cells_measured"]):
+        assert row["ratio"] == cell["mean"]["fldb-adaptive"] / cell["mean"]["fldb@model=truth"]
+    assert g["within"] == sum(r["ratio"] <= 1.1 for r in g["ratios"])
+    text = capsys.readouterr().out
+    assert "fldb-adaptive over fldb@model=truth: within 10 % in" in text

@@ -60,6 +60,7 @@ def main(args) -> int:
         summ = mismatch.summarize(rows, names, cells, convention=conv, axes=axes)
         result[f"cells_{conv}"] = summ
         result[f"robustness_{conv}"] = mismatch.robustness(summ, names, axes)
+        result[f"learning_{conv}"] = mismatch.learning_goal(summ, names, axes)
     result["not_ok"] = [{k: r[k] for k in ("controller", *axes, "seed", "status", "message")}
                         for r in rows if r["status"] != "ok"]
     with atomic_dir(args.out) as tmp:
@@ -148,6 +149,8 @@ LABELS = {
 
 
 def write_figures(folder, result, names, a_scales, b_scales) -> None:
+    import numpy as np
+
     from graspsim.experiments import mismatch, noisemap
     from graspsim.viz import figures
 
@@ -163,6 +166,16 @@ def write_figures(folder, result, names, a_scales, b_scales) -> None:
             xlabel=LABELS[axes[0]], ylabel=LABELS[axes[1]],
             log_axes=True if result["form"] == "alpha_beta" else (True, False),
         )
+    learn = result.get("learning_measured") or {}
+    if learn and result["form"] == "alpha_beta":  # issue 10 Sec. 4: J over the known model's, per learner
+        ratios = {}
+        for n, g in learn.items():
+            r = {(row[axes[0]], row[axes[1]]): row["ratio"] for row in g["ratios"]}
+            ratios[n] = np.array([[r[(a, b)] for a in a_scales] for b in b_scales])
+        figures.figure_learning(ratios, {n: g["known"] for n, g in learn.items()}, a_scales, b_scales,
+                                folder / "mismatch_learning_measured.png",
+                                title=f"learning controllers over the known model, {n_in:g} % input / {n_out:g} % output noise",
+                                xlabel=LABELS[axes[0]], ylabel=LABELS[axes[1]])
 
 
 def print_mismatch(result, names, a_scales, b_scales, out) -> None:
@@ -186,6 +199,16 @@ def print_mismatch(result, names, a_scales, b_scales, out) -> None:
         print(f"  {n}: known {r['known_model_J']:.3g}, median x{r['median_ratio']:.3g}, worst x{r['max_ratio']:.3g} "
               f"at {r['worst_cell']}" + (f", diverged in {len(r['cells_diverged'])} cells" if r["cells_diverged"] else ""))
     print(f"cells won: {json.dumps(rob['cells_won'])}, significant: {json.dumps(rob['significant_cells_won'])}")
+    for n, g in result.get("learning_measured", {}).items():  # issue 10 Sec. 4
+        print(f"{n} over {g['known']}: within {100 * (g['factor'] - 1):.0f} % in {g['within']}/{g['cells']} cells "
+              f"(median x{g['median_ratio']:.3g}, worst x{g['max_ratio']:.3g} at {g['worst_cell']})"
+              + (f"; better than {g['nominal']} in {g['beats_nominal']}/{g['nominal_loses']} cells where "
+                 f"{g['nominal']} loses more than {100 * (g['factor'] - 1):.0f} %" if g["nominal"] else ""))
+        ratio = {(r[ax], r[ay]): r["ratio"] for r in g["ratios"]}
+        print(corner + " " + " ".join(f"{x:>7.3g}" for x in a_scales))
+        for b in reversed(b_scales):
+            print(f"{b:>6.3g} " + " ".join(f"{ratio[(a, b)]:>7.3g}" for a in a_scales))
     if result["not_ok"]:
         print(f"{len(result['not_ok'])} runs did not finish (J = inf): see results.json 'not_ok'")
-    print(f"wrote {out}/results.csv, results.json, mismatch_map_*.png")
+    print(f"wrote {out}/results.csv, results.json, mismatch_map_*.png"
+          + (", mismatch_learning_measured.png" if result.get("learning_measured") and result["form"] == "alpha_beta" else ""))

@@ -236,3 +236,59 @@ def robustness(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[st
         }
     return {"axes": list(axes), "known_model_cell": [known[ax], known[ay]], "cells_won": wins,
             "significant_cells_won": sig, "cells": len(cells), "per_controller": per}
+
+
+LEARNERS = ("-adaptive", "-robust")
+"""Name suffixes of the controllers that learn or hedge the tissue (issue 10): ``mpc-adaptive`` is of the ``mpc`` family."""
+
+
+def family(name: str) -> str | None:
+    """The controller family of a learning controller's label (``mpc-adaptive@applied_horizon=0.01`` -> ``mpc``), else None."""
+    base = name.split("@")[0]
+    for suffix in LEARNERS:
+        if base.endswith(suffix):
+            return base[: -len(suffix)]
+    return None
+
+
+def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES,
+                  *, factor: float = noisemap.NEAR_FACTOR) -> dict[str, Any]:
+    """Issue 10 Sec. 4, per learning controller X of family F (:func:`family`) run beside the known-model
+    ``F@model=truth`` (and the nominal ``F``, if run), per cell, by mean J:
+
+    * ``ratio`` = J(X) / J(F@model=truth); the goal's first half: ratio <= ``factor`` (1.1: within 10 %);
+    * where the nominal loses more than 10 % (J(F) / J(F@model=truth) > factor, or it diverged), the
+      second half: J(X) < J(F).
+
+    Returns {X: {known, nominal, cells, within, failed_cells, median_ratio, max_ratio, worst_cell,
+    nominal_loses, beats_nominal, not_beaten_cells, ratios: [{axes..., ratio, nominal_ratio}]}}.
+    """
+    ax, ay = axes
+    out: dict[str, Any] = {}
+    for n in controllers:
+        fam = family(n)
+        known = f"{fam}@model=truth" if fam else None
+        if known not in controllers:
+            continue
+        nominal = fam if fam in controllers else None
+        rows = []
+        for c in cells:
+            jk = c["mean"][known]
+            row = {ax: c[ax], ay: c[ay], "ratio": c["mean"][n] / jk if jk > 0 else math.nan}
+            if nominal:
+                row["nominal_ratio"] = c["mean"][nominal] / jk if jk > 0 else math.nan
+            rows.append(row)
+        finite = [r["ratio"] for r in rows if math.isfinite(r["ratio"])]
+        worst = max(rows, key=lambda r: r["ratio"] if not math.isnan(r["ratio"]) else -1.0)
+        entry = {"known": known, "nominal": nominal, "factor": factor, "cells": len(rows),
+                 "within": sum(r["ratio"] <= factor for r in rows),
+                 "failed_cells": [[r[ax], r[ay]] for r in rows if not r["ratio"] <= factor],
+                 "median_ratio": float(np.median(finite)) if finite else math.nan,
+                 "max_ratio": worst["ratio"], "worst_cell": [worst[ax], worst[ay]], "ratios": rows}
+        if nominal:
+            losing = [r for r in rows if not r["nominal_ratio"] <= factor]
+            entry["nominal_loses"] = len(losing)
+            entry["beats_nominal"] = sum(r["ratio"] < r["nominal_ratio"] for r in losing)
+            entry["not_beaten_cells"] = [[r[ax], r[ay]] for r in losing if not r["ratio"] < r["nominal_ratio"]]
+        out[n] = entry
+    return out
