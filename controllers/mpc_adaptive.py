@@ -32,7 +32,7 @@ import numpy as np
 from graspsim.controllers import laws
 from graspsim.controllers.base import register
 from graspsim.controllers.estimators import EKFSettings
-from graspsim.controllers.feedforward import feedforward_force, sample_times
+from graspsim.controllers.feedforward import sample_times
 from graspsim.controllers.identification import (
     JointEKFSettings,
     estimate_report,
@@ -42,8 +42,9 @@ from graspsim.controllers.identification import (
 )
 from graspsim.controllers.lawparams import EstimatorParams
 from graspsim.controllers.mpc import MPC
-from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions, problem
+from graspsim.controllers.transcription import CollocationProblem, ReferenceWindow, TranscriptionOptions, problem
 from graspsim.errors import ConfigError
+from graspsim.tissue import inverse_dynamics, steady_input
 
 
 @register("mpc-adaptive")
@@ -95,6 +96,16 @@ class AdaptiveMPC(MPC):
         self._weights = scenario.task_weights
         self._t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
         self._model = self._belief
+        # x_r, x2r, x1r'' do not depend on the model: sampled once per run, at the samples' midpoints
+        # (the feedforward) and on the re-plan mesh of phase 0 (the windows); each re-plan evaluates
+        # only Eq. 5 and Eq. 1 on its model (tissue.steady_input, tissue.inverse_dynamics)
+        ref = self._reference
+        self._kin_mid = ref.evaluate(self._t_mid)
+        pr = self._problem
+        k = np.arange(self._n_mesh + 1)
+        tf = ref.spec.t_final
+        self._kin_points = ref.evaluate(np.minimum((k[:-1, None] + pr.tau[None, 1:]) * pr.h, tf))
+        self._kin_mesh = ref.evaluate(np.minimum(k * pr.h, tf))
 
     # ------------------------------------------------------------------ the re-plan's model
     def _corrected(self, y) -> np.ndarray:
@@ -116,8 +127,9 @@ class AdaptiveMPC(MPC):
             self._problem_cold = (self._bound(model, self._cold) if self.transcription.warm_start
                                   else self._problem)
         k1 = min(k + self._n_applied, self._n)
-        if self.transcription.feedforward:
-            self._uff[k:k1] = feedforward_force(self._cur_reference, self._t_mid[k:k1])
+        if self.transcription.feedforward:  # Eq. 1 on the model: feedforward_force(self._cur_reference, t_mid)
+            p, v, a = (x[k:k1] for x in self._kin_mid)
+            self._uff[k:k1] = inverse_dynamics(p, v, a, model.mass, model.damping, model.alpha, model.beta)
 
     def _estimate(self, y, ref=None) -> np.ndarray:
         """x_hat_{c|c}, the plan's initial state."""
@@ -132,10 +144,25 @@ class AdaptiveMPC(MPC):
         return CollocationProblem(model, self._weights, self.n_intervals, options)
 
     def _ref_window(self, k: int):
-        """The reference over the horizon from sample k with u_r, u_ff of the current model."""
+        """The reference over the horizon from sample k with u_r (Eq. 5), u_ff (Eq. 1) of the current model.
+
+        On the mesh of t = 0 (phase 0) from the run's kinematic tables, as ``mpc``'s windows are
+        read from its table; other phases (t_a < h) sampled at k dt.
+        """
         if getattr(self, "_cur_reference", None) is None:
             return super()._ref_window(k)
-        return self._problem.reference_samples(self._cur_reference, k * self._dt)
+        phase, j = k % self._per, k // self._per
+        if phase:
+            return self._problem.reference_samples(self._cur_reference, k * self._dt)
+        m = self._model
+        K = self.n_intervals
+
+        def cols(kin, sl):
+            p, v, a = (x[sl] for x in kin)
+            return np.stack([p, v, steady_input(p, m.alpha, m.beta),
+                             inverse_dynamics(p, v, a, m.mass, m.damping, m.alpha, m.beta)], axis=-1)
+
+        return ReferenceWindow(cols(self._kin_points, slice(j, j + K)), cols(self._kin_mesh, slice(j, j + K + 1)))
 
     def _plan(self, k: int, t: float, y) -> None:
         self._update_model(k, y)  # before MPC's _plan picks the problem and the reference window

@@ -184,3 +184,27 @@ def test_robust_tree_stalls_on_the_paper_grasp_and_the_run_goes_on():
     c = make("mpc-robust")
     r = run(c, sc)
     assert c.info()["tree_fallbacks"] >= 1 and math.isfinite(r.cost.total) and len(c.solves) == 20
+
+
+def test_adaptive_windows_from_the_kinematic_tables_equal_the_sampled_reference():
+    """A re-plan's window and feedforward on the current model, from the run's x_r tables and
+    Eq. 5 / Eq. 1 on the model, equal sampling the reference anew on that model (the path used
+    before; times differ only by round-off, (j + i + tau) h against j h + (i + tau) h): 1e-12 in
+    m, m/s and N is round-off at these magnitudes (<= 0.1 m, <= 100 N)."""
+    from dataclasses import replace
+
+    from graspsim.controllers.feedforward import feedforward_force
+
+    sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=2)
+    c = make("mpc-adaptive", applied_horizon=0.1)
+    run(c, sc, fast=False)
+    assert c._model.alpha != MODEL.alpha  # the last plan's model is a learned one
+    for k in (0, 3000, 12000, 19000):
+        fast = c._ref_window(k)
+        slow = c._problem.reference_samples(c._cur_reference, k * c._dt)
+        np.testing.assert_allclose(fast.points, slow.points, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fast.mesh, slow.mesh, rtol=0, atol=1e-12)
+    k0, k1 = 15000, 16000  # one re-plan's applied samples (t_a = 0.1 s)
+    c._update_model(k0, np.array([0.0, 0.0]))
+    np.testing.assert_allclose(c._uff[k0:k1], feedforward_force(replace(c._reference, model=c._model), c._t_mid[k0:k1]),
+                               rtol=0, atol=1e-12)
