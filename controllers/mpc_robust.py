@@ -404,6 +404,8 @@ class RobustMPC(MPC):
         self._problem = trees[self.transcription]
         self._problem_cold = trees[self._cold]
         self._ref_tables = {0: self._problem.reference_table(None, self._n_mesh)}  # every scenario's windows
+        if self.tree_solver == "sqp":
+            self._problem.sqp()  # built with the tree (once per grid and structure), not in the first re-plan
         if self.transcription.feedforward:  # the applied force is scenario 1's u_ff + delta
             t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
             self._uff = feedforward_force(refs[0], t_mid)

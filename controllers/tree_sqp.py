@@ -392,6 +392,7 @@ class TreeSQP:
         self._v_z = np.r_[[np.arange(k * ny, k * ny + nx) for k in range(K + 1)]]  # (K+1, nx) in v
         self._v_u = np.r_[[np.arange(k * ny + nx, (k + 1) * ny) for k in range(K)]]  # (K, nu) in v
         self._local = threading.local()
+        self._kernel = tree_riccati()  # compiled (or loaded from the cache) with the tree, not in its first solve
 
     def _calls(self) -> _Calls:
         c = getattr(self._local, "c", None)
@@ -403,7 +404,7 @@ class TreeSQP:
         """Steps from ``args["x0"]`` (with ``lam_g0``) on the stacked NLP's ``args``; the tree's solution or None."""
         tree, S, K, nx, nu = self.tree, self.S, self.K, self.nx, self.nu
         ns = tree.n_shared
-        kernel = tree_riccati()
+        kernel = self._kernel
         calls = self._calls()
         t_start = _time.perf_counter()
         steps = []
