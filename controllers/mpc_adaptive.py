@@ -54,11 +54,15 @@ class AdaptiveMPC(MPC):
     Args:
         ekf: :class:`~controllers.identification.JointEKFSettings` of the joint EKF.
         adapt: plan on the EKF's parameters (default) or on the belief's (x0 only from the EKF).
+        applied_horizon: t_a, the re-plan interval: 10 ms by default (``mpc_fast``'s), not the
+            paper's 1 s. A plan applied open loop for 1 s on what the filter knew at its start is
+            what keeps the learned model out of the loop (on soft tissue up to 480x the known
+            model's J at t_a = 1 s; README, "The comparison map"); ``applied_horizon=1`` is the paper's.
         Every other option is :class:`~controllers.mpc.MPC`'s (``estimator`` is the joint EKF).
     """
 
     def __init__(self, *, ekf: JointEKFSettings = JointEKFSettings(), adapt: bool = True,
-                 prediction_horizon: float = 1.0, applied_horizon: float = 1.0, control_interval: float = 0.01,
+                 prediction_horizon: float = 1.0, applied_horizon: float = 0.01, control_interval: float = 0.01,
                  control: str = "hold", feedforward: bool = True, input_limit: float | None = None,
                  terminal_weights: tuple[float, float] = (0.0, 0.0), warm_start: str = "primal_dual",
                  degree: int = 3, scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500,

@@ -52,15 +52,16 @@ _RUN_SECONDS = {"ode": 0.08, "mujoco": 0.5}
 _CONTROLLER_FACTOR = {"mpc": 5.0, "olopt": 1.0, "mpc_rti": 125.0, "mpc_fast": 5.0, "mpc-adaptive": 10.0,
                       "mpc-robust": 150.0}
 """Rough cost of a run of a controller relative to a PID run (for task sizing only;
-MPC's is for t_p = t_a = 1 s and scales with t_p / t_a). mpc-robust: 6-120 CPU-s per 20-s run
-at 5 %/5 % (its 9-scenario tree), so a task is one seed and a kill loses one run."""
+MPC's is for t_p = t_a = 1 s and scales with t_p / t_a). mpc-robust: ~3 CPU-s per 20-s run at
+5 %/5 % (its 9-scenario tree by Newton SQP; minutes where IPOPT takes over on soft tissue), so a
+task is one seed and a kill loses one run."""
 
 
 def _controller_factor(spec: "ControllerSpec") -> float:
     f = _CONTROLLER_FACTOR.get(spec.name, 1.0)
     if spec.name in ("mpc", "mpc_fast", "mpc-adaptive", "mpc-robust"):
         opts = dict(spec.options)
-        ta = 0.01 if spec.name == "mpc_fast" else 1.0
+        ta = 0.01 if spec.name in ("mpc_fast", "mpc-adaptive") else 1.0  # their default t_a
         f *= float(opts.get("prediction_horizon", 1.0)) / float(opts.get("applied_horizon", ta))
     return f
 
