@@ -243,7 +243,13 @@ class ScenarioTree:
 
     def shift(self, raw: dict, n: int) -> dict:
         """Every scenario's primal/dual start shifted by ``n`` intervals (:meth:`CollocationProblem.shift`);
-        the non-anticipativity multipliers too (the last shared stage's repeated)."""
+        the non-anticipativity multipliers too (the last shared stage's repeated). ``n >= K``: the
+        feedforward point with zero multipliers."""
+        if n >= self.K and self.options.feedforward:
+            # nothing of the last plan is left in the new horizon (t_a >= t_p): start at the
+            # feedforward of every scenario (e = 0, delta = 0, feasible) rather than at the last
+            # interval repeated K times
+            return {key: np.zeros_like(raw[key]) for key in raw}
         out = {key: raw[key].copy() for key in raw}
         for s, pr in enumerate(self.problems):
             sh = pr.shift(self._part(raw, s), n)
@@ -350,6 +356,9 @@ class RobustMPC(MPC):
             scenario alone (``mpc``'s problem, counted in ``info()["tree_fallbacks"]``) instead of
             ending the run with a SolverError. With noisy state estimates the stacked NLP can stall
             (IPOPT: Search_Direction_Becomes_Too_Small) short of tol = 1e-10.
+        max_iter: IPOPT's iteration limit on the tree (100, not ``mpc``'s 500: a tree that has not
+            converged in 100 iterations has stalled, measured on soft tissue at 5 %/5 %, and 400 more
+            cost a minute before the nominal fallback).
         tree_solver: ``"sqp"`` (default): a warm re-plan takes Gauss-Newton SQP steps on the tree's
             condensed QP (HPIPM) until the step is below 1e-9 (scaled), IPOPT if they do not converge;
             ``"ipopt"``: IPOPT on the stacked NLP at every re-plan (:class:`ScenarioTree`).
@@ -361,7 +370,7 @@ class RobustMPC(MPC):
                  control_interval: float = 0.01, control: str = "hold", feedforward: bool = True,
                  input_limit: float | None = None, terminal_weights: tuple[float, float] = (0.0, 0.0),
                  estimator: str = "ekf", ekf: EKFSettings = EKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
-                 scheme: str = "radau", tol: float = 1e-10, max_iter: int = 500,
+                 scheme: str = "radau", tol: float = 1e-10, max_iter: int = 100,
                  tree_fallback: bool = True, tree_solver: str = "sqp") -> None:
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
         require_choice("tree_solver", tree_solver, TREE_SOLVERS)
