@@ -153,7 +153,7 @@ def figure_learning(ratios: Mapping[str, np.ndarray], knowns: Mapping[str, str],
     """Per learning controller, log10 of J over the known-model J (issue 10 Sec. 4), cells within
     ``factor`` outlined, the ratio written in each cell. ``ratios``: name -> (len(ys), len(xs))."""
     n = len(ratios)
-    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 4.2), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(max(6.5, 4.6 * n), 4.6), constrained_layout=True, squeeze=False)
     lx, ly = [math.log10(v) for v in xs], [math.log10(v) for v in ys]
     ext = _extent(lx, ly)
     dx = (lx[1] - lx[0]) if len(lx) > 1 else 1.0
@@ -168,12 +168,13 @@ def figure_learning(ratios: Mapping[str, np.ndarray], knowns: Mapping[str, str],
                 a.text(x, y, "inf" if not np.isfinite(v) else f"{v:.2g}", ha="center", va="center", fontsize=6)
                 if v <= factor:
                     a.add_patch(plt.Rectangle((x - dx / 2, y - dy / 2), dx, dy, fill=False, ec="black", lw=1.2))
-        a.set(xlabel=xlabel, ylabel=ylabel, title=f"{name} / {knowns[name]}")
+        a.set(xlabel=xlabel, ylabel=ylabel)
+        a.set_title(f"{name} / {knowns[name]}", fontsize=9)
         a.set_xticks(lx, [f"{v:.2g}" for v in xs], fontsize=7)
         a.set_yticks(ly, [f"{v:.2g}" for v in ys], fontsize=7)
     fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8,
                  label=f"log10 J / J(known model); outlined: within {100 * (factor - 1):.0f} %")
-    fig.suptitle(title)
+    fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
