@@ -34,9 +34,10 @@ SQP steps on it, each QP condensed per scenario and solved by a Riccati recursio
 (:mod:`graspsim.controllers.tree_sqp`), until the largest step is <= 1e-5 (scaled; quadratic
 convergence leaves the point within ~1e-12 of the optimum); if they do not converge, IPOPT
 (MUMPS) solves that re-plan from the same start. The first plan, cold, and ``"ipopt"`` are
-IPOPT's, warm started from the previous solution shifted, as ``mpc``. At S = 9 a warm solve
-takes ~4 Newton steps, ~10 ms, against ~110 ms for IPOPT (``graspsim bench``); the two give
-the same plans (``tests/test_tree_sqp.py``).
+IPOPT's. A warm start is the previous solution shifted, as ``mpc``'s; with t_a >= t_p nothing of
+it is left in the new horizon and the start is every scenario's feedforward. At S = 9 a warm
+solve takes ~4 Newton steps, ~12 ms, against ~120 ms for IPOPT (``graspsim bench``); the two
+give the same plans (``tests/test_tree_sqp.py``).
 """
 
 from __future__ import annotations
@@ -216,7 +217,6 @@ class ScenarioTree:
         self.stage_structure = {"N": K, "nx": [S * nx] * (K + 1), "nu": [S * (nu + nc)] * K + [0],
                                 "ng": [s - S * nx for s in sizes] + [S * n_end]}
         """Stage sizes for HPIPM on the uncondensed QP (continuity rows first, then the stage's others)."""
-        self.n_g = self.ng
         self.solver = _nlpsol(self.nlp, replace(options, solver="ipopt"), K, d, nu, self.ng)
         self.options = options
         self._sqp = None
