@@ -121,7 +121,7 @@ class ScenarioTree:
     collocation^1..S; the initial state^1..S at k = 0; non-anticipativity u_k^s - u_k^1 = c_k^s,
     s = 2..S, at the shared stages k < n_shared), x0 one parameter of all scenarios. So the tree
     has the layout of a multi-stage problem (``_iZ``, ``_iU``, ``_iZC``, ``_igk``, ``_igc``,
-    ``initial_state_parameters``, ``stage_structure``; :meth:`arguments`, :meth:`solution` as a
+    ``initial_state_parameters``; :meth:`arguments`, :meth:`solution` as a
     :class:`~controllers.transcription.CollocationProblem`'s) with S nx states and S nu controls
     per stage: the KKT matrix stays banded for IPOPT, and :attr:`perm_w`, :attr:`perm_g` give each
     scenario's variables and rows in it.
@@ -214,9 +214,6 @@ class ScenarioTree:
                                                     - C[((s - 1) * ns + k) * nu + j])
         self.nlp = {"x": W, "p": ca.vertcat(X0, *P, C), "f": f, "g": ca.vertcat(*rows)}
         self.initial_state_parameters = slice(0, nx)
-        self.stage_structure = {"N": K, "nx": [S * nx] * (K + 1), "nu": [S * (nu + nc)] * K + [0],
-                                "ng": [s - S * nx for s in sizes] + [S * n_end]}
-        """Stage sizes for HPIPM on the uncondensed QP (continuity rows first, then the stage's others)."""
         self.solver = _nlpsol(self.nlp, replace(options, solver="ipopt"), K, d, nu, self.ng)
         self.options = options
         self._sqp = None
@@ -359,9 +356,10 @@ class RobustMPC(MPC):
         max_iter: IPOPT's iteration limit on the tree (100, not ``mpc``'s 500: a tree that has not
             converged in 100 iterations has stalled, measured on soft tissue at 5 %/5 %, and 400 more
             cost a minute before the nominal fallback).
-        tree_solver: ``"sqp"`` (default): a warm re-plan takes Gauss-Newton SQP steps on the tree's
-            condensed QP (HPIPM) until the step is below 1e-9 (scaled), IPOPT if they do not converge;
-            ``"ipopt"``: IPOPT on the stacked NLP at every re-plan (:class:`ScenarioTree`).
+        tree_solver: ``"sqp"`` (default): a warm re-plan takes Newton SQP steps (exact Hessian, each
+            QP solved by the tree Riccati recursion of :mod:`controllers.tree_sqp`) until the largest
+            step is <= 1e-5 (scaled), IPOPT if they do not converge; ``"ipopt"``: IPOPT on the stacked
+            NLP at every re-plan (:class:`ScenarioTree`).
         Every other option is :class:`~controllers.mpc.MPC`'s (solver: IPOPT on the stacked NLP).
     """
 

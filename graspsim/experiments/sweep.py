@@ -60,9 +60,11 @@ task is one seed and a kill loses one run."""
 def _controller_factor(spec: "ControllerSpec") -> float:
     f = _CONTROLLER_FACTOR.get(spec.name, 1.0)
     if spec.name in ("mpc", "mpc_fast", "mpc-adaptive", "mpc-robust"):
-        opts = dict(spec.options)
-        ta = 0.01 if spec.name in ("mpc_fast", "mpc-adaptive") else 1.0  # their default t_a
-        f *= float(opts.get("prediction_horizon", 1.0)) / float(opts.get("applied_horizon", ta))
+        from graspsim.controllers.options import controller_options
+
+        opts = {k: o.default for k, o in controller_options(spec.name).items()}  # the class's own t_p, t_a
+        opts.update(spec.options)
+        f *= float(opts["prediction_horizon"]) / float(opts["applied_horizon"])
     return f
 
 
