@@ -86,6 +86,7 @@ the warm start is shifted by the whole intervals t_a spans (none for t_a < h).
 from __future__ import annotations
 
 import inspect
+import typing
 from dataclasses import asdict
 from typing import Any
 
@@ -535,22 +536,23 @@ class MPC(Controller):
         }
 
 
-def _variant(name: str, defaults: dict[str, Any], doc: str) -> type:
-    """Register ``name``: :class:`MPC` with other defaults for some options (a first-class variant).
+def _variant(name: str, defaults: dict[str, Any], doc: str, base: type | None = None, module: str = __name__) -> type:
+    """Register ``name``: ``base`` (:class:`MPC`) with other defaults for some options (a first-class variant).
 
-    Every option of :class:`MPC` stays settable; :mod:`graspsim.controllers.options` reads the
+    Every option of ``base`` stays settable; :mod:`graspsim.controllers.options` reads the
     variant's signature, so ``--set`` and the recorded options see its own defaults.
     """
+    base = MPC if base is None else base
 
     def __init__(self, **options: Any) -> None:
-        MPC.__init__(self, **{**defaults, **options})
+        base.__init__(self, **{**defaults, **options})
 
-    __init__.__signature__ = inspect.signature(MPC.__init__).replace(parameters=[
+    __init__.__signature__ = inspect.signature(base.__init__).replace(parameters=[
         p.replace(default=defaults.get(p.name, p.default))
-        for p in inspect.signature(MPC.__init__).parameters.values()])
-    __init__.__annotations__ = dict(MPC.__init__.__annotations__)
-    cls = type(name.upper(), (MPC,), {"__init__": __init__, "__doc__": doc, "_DEFAULTS": dict(defaults),
-                                       "__module__": __name__})
+        for p in inspect.signature(base.__init__).parameters.values()])
+    __init__.__annotations__ = typing.get_type_hints(base.__init__)  # resolved in base's module
+    cls = type(name.upper().replace("-", "_"), (base,), {"__init__": __init__, "__doc__": doc,
+                                                          "_DEFAULTS": dict(defaults), "__module__": module})
     return register(name)(cls)
 
 

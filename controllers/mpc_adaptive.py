@@ -29,26 +29,19 @@ from typing import Any
 
 import numpy as np
 
-from graspsim.controllers import laws
 from graspsim.controllers.base import register
 from graspsim.controllers.estimators import EKFSettings
 from graspsim.controllers.feedforward import sample_times
-from graspsim.controllers.identification import (
-    JointEKFSettings,
-    estimate_report,
-    ident_correct,
-    ident_parameters,
-    joint_ekf_params,
-)
-from graspsim.controllers.lawparams import EstimatorParams
+from graspsim.controllers.identification import JointEKFSettings, ident_parameters, joint_ekf_params
+from graspsim.controllers.joint_estimate import JointEKFEstimate
+from graspsim.controllers.model_windows import KinematicTables
 from graspsim.controllers.mpc import MPC
-from graspsim.controllers.transcription import CollocationProblem, ReferenceWindow, TranscriptionOptions, problem
+from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions, problem
 from graspsim.errors import ConfigError
-from graspsim.tissue import inverse_dynamics, steady_input
 
 
 @register("mpc-adaptive")
-class AdaptiveMPC(MPC):
+class AdaptiveMPC(JointEKFEstimate, MPC):
     """MPC re-planning on the joint EKF's current (alpha, beta [, d]) and state estimate.
 
     Args:
@@ -91,34 +84,14 @@ class AdaptiveMPC(MPC):
     def reset(self, scenario) -> None:
         super().reset(scenario)
         self._cur_reference = None
-        self._kind = laws.TABLE_IDENT
-        ep, s0 = joint_ekf_params(scenario, self.joint_ekf)
-        self._params, self._state = np.ascontiguousarray(ep), s0.copy()
-        self._record = EstimatorParams(self._params)
-        self._estimator_params, self._initial = ep.copy(), s0.copy()
+        self._joint_reset(scenario)
         self._belief = scenario.belief
         self._weights = scenario.task_weights
         self._t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
         self._model = self._belief
-        # x_r, x2r, x1r'' do not depend on the model: sampled once per run, at the samples' midpoints
-        # (the feedforward) and on the re-plan mesh of phase 0 (the windows); each re-plan evaluates
-        # only Eq. 5 and Eq. 1 on its model (tissue.steady_input, tissue.inverse_dynamics)
-        ref = self._reference
-        self._kin_mid = ref.evaluate(self._t_mid)
-        pr = self._problem
-        k = np.arange(self._n_mesh + 1)
-        tf = ref.spec.t_final
-        self._kin_points = ref.evaluate(np.minimum((k[:-1, None] + pr.tau[None, 1:]) * pr.h, tf))
-        self._kin_mesh = ref.evaluate(np.minimum(k * pr.h, tf))
+        self._kin = KinematicTables(self._reference, self._problem, self._n_mesh, self._t_mid)
 
     # ------------------------------------------------------------------ the re-plan's model
-    def _corrected(self, y) -> np.ndarray:
-        """The joint EKF's state corrected by y at this sample (a copy: the law applies this very correction)."""
-        s = self._state.copy()
-        y2 = float(y[1]) if len(y) > 1 else float("nan")
-        ident_correct(self._params, s, float(y[0]), y2)
-        return s
-
     def _update_model(self, k: int, y) -> None:
         """Bind the plan's problem, reference window and feedforward to the estimate at sample k."""
         if self.adapt:
@@ -132,12 +105,10 @@ class AdaptiveMPC(MPC):
                                   else self._problem)
         k1 = min(k + self._n_applied, self._n)
         if self.transcription.feedforward:  # Eq. 1 on the model: feedforward_force(self._cur_reference, t_mid)
-            p, v, a = (x[k:k1] for x in self._kin_mid)
-            self._uff[k:k1] = inverse_dynamics(p, v, a, model.mass, model.damping, model.alpha, model.beta)
+            self._uff[k:k1] = self._kin.feedforward(k, k1, model)
 
     def _estimate(self, y, ref=None) -> np.ndarray:
-        """x_hat_{c|c}, the plan's initial state."""
-        return self._corrected(y)[:2].copy()
+        return self._joint_estimate(y)
 
     def _bound(self, model, options: TranscriptionOptions):
         """The collocation problem on ``model``: the built structure re-bound to its values when the
@@ -158,15 +129,7 @@ class AdaptiveMPC(MPC):
         phase, j = k % self._per, k // self._per
         if phase:
             return self._problem.reference_samples(self._cur_reference, k * self._dt)
-        m = self._model
-        K = self.n_intervals
-
-        def cols(kin, sl):
-            p, v, a = (x[sl] for x in kin)
-            return np.stack([p, v, steady_input(p, m.alpha, m.beta),
-                             inverse_dynamics(p, v, a, m.mass, m.damping, m.alpha, m.beta)], axis=-1)
-
-        return ReferenceWindow(cols(self._kin_points, slice(j, j + K)), cols(self._kin_mesh, slice(j, j + K + 1)))
+        return self._kin.window(j, self.n_intervals, self._model)
 
     def _plan(self, k: int, t: float, y) -> None:
         self._update_model(k, y)  # before MPC's _plan picks the problem and the reference window
@@ -188,12 +151,7 @@ class AdaptiveMPC(MPC):
     def act(self, k, t, y) -> float:
         if k == self._next:
             self._plan(k, t, y)
-        return laws.table_ident_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))
-
-    @property
-    def estimator_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(params, initial state) of the joint EKF of the last reset: for :func:`identification.replay`."""
-        return self._estimator_params.copy(), self._initial.copy()
+        return self._joint_act(k, y)
 
     def trace(self) -> dict[str, np.ndarray]:
         k1 = self.n_intervals + 1
@@ -202,16 +160,9 @@ class AdaptiveMPC(MPC):
             "plan_index": np.array([i for i, _ in self.plan_states], dtype=np.int64),
             "plan_state": np.array([x for _, x in self.plan_states], dtype=float).reshape(-1, k1, 3),
         }
-        if self._estimator_params.size:
-            out["estimator_params"] = self._estimator_params.copy()
-            out["estimator_initial"] = self._initial.copy()
-        return out
+        return self._joint_trace(out)
 
     def info(self) -> dict[str, Any]:
         out = super().info()
-        out["estimator"] = "joint_ekf"
-        out["ekf"] = asdict(self.joint_ekf)
         out["adapt"] = self.adapt
-        if self._estimator_params.size:
-            out["estimates"] = estimate_report(self._params, self._state, "ekf")
-        return out
+        return self._joint_info(out)

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import asdict, replace
+from dataclasses import replace
 from typing import Any
 
 import casadi as ca
@@ -53,13 +53,17 @@ import numpy as np
 from graspsim.controllers.base import register
 from graspsim.controllers.estimators import EKFSettings
 from graspsim.controllers.feedforward import feedforward_force, sample_times
-from graspsim.controllers.mpc import MPC
+from graspsim.controllers.identification import JointEKFSettings, ident_covariance, ident_parameters, joint_ekf_params
+from graspsim.controllers.joint_estimate import JointEKFEstimate
+from graspsim.controllers.model_windows import KinematicTables
+from graspsim.controllers.mpc import ESTIMATORS, MPC, _variant
 from graspsim.controllers.tree_sqp import TreeSQP
 from graspsim.controllers.transcription import TranscriptionOptions, _nlpsol, _status, problem
-from graspsim.errors import ConfigError, SolverError, require_choice
+from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
 
 MAX_SCENARIOS = 50
 TREE_SOLVERS = ("sqp", "ipopt")
+ROBUST_ESTIMATORS = (*ESTIMATORS, "joint_ekf")
 _TREES: dict = {}
 """Built scenario trees by (models, weights, K, options, shared intervals), the :data:`_TREES_MAX` latest."""
 _TREES_MAX = 2
@@ -342,7 +346,7 @@ class ScenarioTree:
 
 
 @register("mpc-robust")
-class RobustMPC(MPC):
+class RobustMPC(JointEKFEstimate, MPC):
     """Multi-stage MPC over a grid of tissue models: the applied force shared, each scenario its own future.
 
     Args:
@@ -360,6 +364,15 @@ class RobustMPC(MPC):
             QP solved by the tree Riccati recursion of :mod:`controllers.tree_sqp`) until the largest
             step is <= 1e-5 (scaled), IPOPT if they do not converge; ``"ipopt"``: IPOPT on the stacked
             NLP at every re-plan (:class:`ScenarioTree`).
+        estimator: ``mpc``'s (``"ekf"``, ``"measurement"``) or ``"joint_ekf"``: the plan's x0 from the
+            joint EKF of :mod:`controllers.joint_estimate` (its alpha, beta are learned but the tree
+            stays on the grid about the belief unless ``adapt``), settings ``joint_ekf``.
+        adapt: re-centre the tree at every re-plan on the joint EKF's estimate (needs
+            ``estimator="joint_ekf"``; the registered ``mpc-robust-adaptive``): the scenarios are
+            (alpha_hat, beta_hat) times the grid's factors, spread as ``scenario_sigmas`` says.
+        scenario_sigmas: with ``adapt``, the grid placed on the principal axes of the estimate's
+            covariance of (ln alpha, ln beta) at +-``scenario_sigmas`` sigma on each, each no wider
+            than the grid's own log span; None: the grid's factors as they are, about the estimate.
         Every other option is :class:`~controllers.mpc.MPC`'s (solver: IPOPT on the stacked NLP).
     """
 
@@ -367,20 +380,38 @@ class RobustMPC(MPC):
                  scenarios: tuple | None = None, prediction_horizon: float = 1.0, applied_horizon: float = 1.0,
                  control_interval: float = 0.01, control: str = "hold", feedforward: bool = True,
                  input_limit: float | None = None, terminal_weights: tuple[float, float] = (0.0, 0.0),
-                 estimator: str = "ekf", ekf: EKFSettings = EKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
+                 estimator: str = "ekf", ekf: EKFSettings = EKFSettings(),
+                 joint_ekf: JointEKFSettings = JointEKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
                  scheme: str = "radau", tol: float = 1e-10, max_iter: int = 100,
-                 tree_fallback: bool = True, tree_solver: str = "sqp") -> None:
+                 tree_fallback: bool = True, tree_solver: str = "sqp", adapt: bool = False,
+                 scenario_sigmas: float | None = 2.0) -> None:
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
+        if not isinstance(adapt, bool):
+            raise ConfigError("adapt", adapt, "allowed: true or false")
+        if adapt and estimator != "joint_ekf":
+            raise ConfigError("estimator", estimator, "allowed: joint_ekf with adapt (the tree is re-centred on its estimate)")
+        if scenario_sigmas is not None:
+            require_positive("scenario_sigmas", scenario_sigmas)
+        self.adapt = adapt
+        self.scenario_sigmas = None if scenario_sigmas is None else float(scenario_sigmas)
         require_choice("tree_solver", tree_solver, TREE_SOLVERS)
+        require_choice("estimator", estimator, ROBUST_ESTIMATORS)
+        if not isinstance(joint_ekf, JointEKFSettings):
+            raise ConfigError("joint_ekf", joint_ekf, "allowed: a JointEKFSettings")
+        self.joint_ekf = joint_ekf
+        self._estimator_params = np.zeros(0)
+        self._initial = np.zeros(0)
         self.tree_solver = tree_solver
         if not isinstance(tree_fallback, bool):
             raise ConfigError("tree_fallback", tree_fallback, "allowed: true or false")
         self.tree_fallback = tree_fallback
         MPC.__init__(self, prediction_horizon=prediction_horizon, applied_horizon=applied_horizon,
                      control_interval=control_interval, control=control, feedforward=feedforward,
-                     input_limit=input_limit, terminal_weights=terminal_weights, estimator=estimator, ekf=ekf,
+                     input_limit=input_limit, terminal_weights=terminal_weights,
+                     estimator="ekf" if estimator == "joint_ekf" else estimator, ekf=ekf,
                      warm_start=warm_start, degree=degree, scheme=scheme, tol=tol, max_iter=max_iter,
                      solver="ipopt", mode="converged")
+        self.estimator = estimator
         self.scenario_scale = tuple(float(v) for v in scenario_scale)
         self.scenario_points = scenario_points
 
@@ -389,9 +420,13 @@ class RobustMPC(MPC):
         if scenario.model_tissue is not None:
             raise ConfigError("model_tissue", scenario.belief_record.name,
                               "allowed: the exponential model for mpc-robust (its scenarios scale alpha, beta)")
+        if self.estimator == "joint_ekf":
+            joint_ekf_params(scenario, self.joint_ekf)  # refuses bad settings before any work
 
     def reset(self, scenario) -> None:
         super().reset(scenario)
+        if self.estimator == "joint_ekf":
+            self._joint_reset(scenario)
         b = scenario.belief
         models = [replace(b, alpha=a * b.alpha, beta=f * b.beta) for a, f in self.grid]
         refs = [replace(self._reference, model=m) for m in models]
@@ -413,12 +448,82 @@ class RobustMPC(MPC):
         self._ref_tables = {0: self._problem.reference_table(None, self._n_mesh)}  # every scenario's windows
         if self.tree_solver == "sqp":
             self._problem.sqp()  # built with the tree (once per grid and structure), not in the first re-plan
+        for tree in (self._problem, self._problem_cold):  # undo the last adaptive run's re-binding
+            tree.problems = [problem(m, scenario.task_weights, self.n_intervals, tree.options) for m in models]
+        t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
         if self.transcription.feedforward:  # the applied force is scenario 1's u_ff + delta
-            t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
             self._uff = feedforward_force(refs[0], t_mid)
+        if self.adapt:
+            self._belief = b
+            self._models = models
+            self._kin = KinematicTables(self._reference, self._problem.problems[0], self._n_mesh, t_mid)
+            lg = np.log(np.array(self.grid, float))  # (S, 2): the grid's log factors
+            self._log_span = float(np.max(np.abs(lg)))
+            self._grid_unit = lg / self._log_span if self._log_span > 0 else lg  # in [-1, 1]^2
+
+    # ------------------------------------------------------------------ the re-centred tree (adapt)
+    def scenario_models(self, state: np.ndarray) -> list:
+        """The scenarios' models about the joint EKF's ``state``: (alpha_hat, beta_hat) times
+        exp(offset_s), offset_s = V diag(min(k sqrt(lambda_i), L)) c_s, with Sigma = V Lambda V^T the
+        covariance of (ln alpha, ln beta), k = ``scenario_sigmas``, c_s the grid's log factors over
+        L, the grid's largest (so the nominal scenario, c = 0, is the estimate itself)."""
+        a, b, _ = ident_parameters(self._params, state)
+        if self.scenario_sigmas is None:
+            off = self._grid_unit * self._log_span
+        else:
+            C = np.zeros((3, 3))
+            ident_covariance(self._params, state, C)
+            cov = C[:2, :2] / np.outer((a, b), (a, b))  # the covariance of (ln alpha, ln beta)
+            lam, V = np.linalg.eigh(0.5 * (cov + cov.T))
+            half = np.minimum(self.scenario_sigmas * np.sqrt(np.clip(lam, 0.0, None)), self._log_span)
+            off = (self._grid_unit * half) @ V.T
+        return [replace(self._belief, alpha=float(a * np.exp(o[0])), beta=float(b * np.exp(o[1]))) for o in off]
+
+    def _recentre(self, k: int, y) -> None:
+        """Bind the tree (and the first plan's cold tree) to the scenarios about the estimate at sample k."""
+        models = self.scenario_models(self._corrected(y))
+        self._models = models
+        trees = (self._problem,) if self._prev is not None else (self._problem, self._problem_cold)
+        for tree in trees:
+            tree.problems = [pr.bind(m) for pr, m in zip(tree.problems, models)]
+            tree.references = [replace(self._reference, model=m) for m in models]
+        k1 = min(k + self._n_applied, self._n)
+        if self.transcription.feedforward:  # scenario 1's Eq. 1, the applied force's feedforward
+            self._uff[k:k1] = self._kin.feedforward(k, k1, models[0])
+
+    def _ref_window(self, k: int):
+        if not self.adapt:
+            return super()._ref_window(k)
+        phase, j = k % self._per, k // self._per
+        if phase:
+            return self._problem.reference_samples(None, k * self._dt)
+        return ScenarioWindows(self._kin.window(j, self.n_intervals, m) for m in self._models)
+
+    def _plan(self, k: int, t: float, y) -> None:
+        if self.adapt:
+            self._recentre(k, y)  # before MPC's _plan picks the tree and the reference window
+        super()._plan(k, t, y)
+        if self.adapt:
+            m = self._models[0]
+            self.solves[-1]["model"] = {"alpha": m.alpha, "beta": m.beta, "damping": m.damping}
+            self.solves[-1]["scenarios"] = [[s.alpha, s.beta] for s in self._models]
 
     def resolve(self, i: int, *, solver: str = "ipopt"):
         raise NotImplementedError("mpc-robust: no single-problem re-solve (the plan is a scenario tree's)")
+
+    def _estimate(self, y) -> np.ndarray:
+        return self._joint_estimate(y) if self.estimator == "joint_ekf" else super()._estimate(y)
+
+    def act(self, k, t, y) -> float:
+        if self.estimator != "joint_ekf":
+            return super().act(k, t, y)
+        if k == self._next:
+            self._plan(k, t, y)
+        return self._joint_act(k, y)
+
+    def trace(self) -> dict[str, np.ndarray]:
+        out = super().trace()
+        return self._joint_trace(out) if self.estimator == "joint_ekf" else out
 
     def info(self) -> dict[str, Any]:
         out = super().info()
@@ -426,5 +531,17 @@ class RobustMPC(MPC):
                     "scenario_points": self.scenario_points, "n_shared_intervals": max(1, self.n_applied_intervals),
                     "tree_fallback": self.tree_fallback, "tree_solver": self.tree_solver,
                     "sqp_solves": sum(1 for s in self.solves if s.get("method") == "sqp"),
-                    "tree_fallbacks": sum(1 for s in self.solves if s.get("fallback"))})
-        return out
+                    "tree_fallbacks": sum(1 for s in self.solves if s.get("fallback")),
+                    "adapt": self.adapt, "scenario_sigmas": self.scenario_sigmas})
+        return self._joint_info(out) if self.estimator == "joint_ekf" else out
+
+
+AdaptiveRobustMPC = _variant(
+    "mpc-robust-adaptive", {"estimator": "joint_ekf", "adapt": True, "applied_horizon": 0.1},
+    """Multi-stage MPC on a tree re-centred on the joint EKF's estimate at every re-plan.
+
+    ``mpc-robust`` with ``estimator="joint_ekf"``, ``adapt=True``: the 3 x 3 scenarios sit on the
+    principal axes of the covariance of (ln alpha_hat, ln beta_hat) at +-2 sigma (never wider than
+    the 0.5..2 grid), so the tree narrows as the tissue is learned; re-planning every 0.1 s
+    (10 of the 100 intervals shared, the rest each scenario's recourse).""",
+    base=RobustMPC, module=__name__)

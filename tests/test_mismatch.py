@@ -450,6 +450,7 @@ def test_learning_goal_counts_by_hand():
     assert e["max_ratio"] == 1.5 and e["worst_cell"] == [2.0, 1.0]
     assert e["nominal_loses"] == 2 and e["beats_nominal"] == 2 and e["not_beaten_cells"] == []
     assert mismatch.family("mpc-robust@applied_horizon=0.1") == "mpc" and mismatch.family("fldb") is None
+    assert mismatch.family("mpc-robust-adaptive") == "mpc"
 
 
 def test_tiny_mismatch_map_reports_the_learning_goal(tmp_path, capsys):

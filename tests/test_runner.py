@@ -12,8 +12,8 @@ from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run
 
 
-CONTROLLERS = ("feedforward", "fldb", "fldb-adaptive", "mpc", "mpc-adaptive", "mpc-robust", "mpc_fast", "mpc_rti", "olopt",
-               "pid")
+CONTROLLERS = ("feedforward", "fldb", "fldb-adaptive", "mpc", "mpc-adaptive", "mpc-robust", "mpc-robust-adaptive",
+               "mpc_fast", "mpc_rti", "olopt", "pid")
 
 
 def test_every_controller_is_checked_fast_against_plain():
@@ -41,7 +41,7 @@ def test_compiled_loop_equals_plain_loop(name, backend, short):
     # plans agree to that tolerance, not to round-off: its bound is 1e-10 (measured 1.7e-15 of
     # max|x| at 5 %/5 % on both backends; with IPOPT at every re-plan the two paths parted by 0.4 m
     # at 5 %/5 %, an ill-conditioned stacked NLP, and were compared at 1 %/1 %).
-    rel = 1e-10 if name in ("mpc_rti", "mpc-robust") else 1e-12
+    rel = 1e-10 if name in ("mpc_rti", "mpc-robust", "mpc-robust-adaptive") else 1e-12
     sc = short.with_noise(5.0, 5.0, seed=11)
     fast = run(make(name), sc, backend=backend, fast=True)
     plain = run(make(name), sc, backend=backend, fast=False)

@@ -245,10 +245,10 @@ LEARNERS = ("-adaptive", "-robust")
 def family(name: str) -> str | None:
     """The controller family of a learning controller's label (``mpc-adaptive@applied_horizon=0.01`` -> ``mpc``), else None."""
     base = name.split("@")[0]
-    for suffix in LEARNERS:
-        if base.endswith(suffix):
-            return base[: -len(suffix)]
-    return None
+    fam = base
+    while any(fam.endswith(sfx) for sfx in LEARNERS):  # mpc-robust-adaptive -> mpc
+        fam = next(fam[: -len(sfx)] for sfx in LEARNERS if fam.endswith(sfx))
+    return fam if fam != base else None
 
 
 def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES,

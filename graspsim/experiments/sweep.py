@@ -50,7 +50,7 @@ short enough for load balance and for little lost work on a kill."""
 _RUN_SECONDS = {"ode": 0.08, "mujoco": 0.5}
 """Rough seconds per 20-s run at the paper's period, by backend (for task sizing only)."""
 _CONTROLLER_FACTOR = {"mpc": 5.0, "olopt": 1.0, "mpc_rti": 125.0, "mpc_fast": 5.0, "mpc-adaptive": 10.0,
-                      "mpc-robust": 150.0}
+                      "mpc-robust": 150.0, "mpc-robust-adaptive": 150.0}
 """Rough cost of a run of a controller relative to a PID run (for task sizing only;
 MPC's is for t_p = t_a = 1 s and scales with t_p / t_a). mpc-robust: ~3 CPU-s per 20-s run at
 5 %/5 % (its 9-scenario tree by Newton SQP; minutes where IPOPT takes over on soft tissue), so a
@@ -59,7 +59,7 @@ task is one seed and a kill loses one run."""
 
 def _controller_factor(spec: "ControllerSpec") -> float:
     f = _CONTROLLER_FACTOR.get(spec.name, 1.0)
-    if spec.name in ("mpc", "mpc_fast", "mpc-adaptive", "mpc-robust"):
+    if spec.name in ("mpc", "mpc_fast", "mpc-adaptive", "mpc-robust", "mpc-robust-adaptive"):
         from graspsim.controllers.options import controller_options
 
         opts = {k: o.default for k, o in controller_options(spec.name).items()}  # the class's own t_p, t_a
