@@ -38,6 +38,25 @@ IPOPT's. A warm start is the previous solution shifted, as ``mpc``'s; with t_a >
 it is left in the new horizon and the start is every scenario's feedforward. At S = 9 a warm
 solve takes ~4 Newton steps, ~12 ms, against ~120 ms for IPOPT (``graspsim bench``); the two
 give the same plans (``tests/test_tree_sqp.py``).
+
+The tree re-centred on what is learned (``adapt``, registered as ``mpc-robust-adaptive``; the idea
+of multi-stage MPC with online parameter estimation, dual/adaptive multi-stage NMPC). A grid fixed
+about the belief hedges against tissues the measurements have already ruled out: on tissue at
+0.57x the belief's alpha and beta, the grid's stiffest scenario (2 alpha, 2 beta) pushed to the
+soft tissue's hold depth feels ~7x the hold force, the shared force is a compromise with it, and
+the tree stalls (J = 1.85 at 5 %/5 %, seed 0, against the nominal ``mpc``'s 0.52). With ``adapt``
+the plan's x0 and the scenarios come from the joint EKF (:mod:`controllers.joint_estimate`): at
+every re-plan scenario s is (alpha_hat, beta_hat) exp(o_s), o_s = V diag(h) c_s, with
+Sigma = V Lambda V^T the estimate's covariance of (ln alpha, ln beta), c_s the grid's log factors
+over its largest L (in [-1, 1]^2; c = 0 is the estimate itself, scenario 1) and
+h_i = min(k sqrt(lambda_i), L), k = ``scenario_sigmas`` (2). So the grid lies on the principal axes
+of the uncertainty, at +-2 sigma on each: wide along the combination of alpha and beta the hold
+cannot tell apart, narrow along the force at the held depth, which is well known; never wider than
+the fixed grid (the prior, 0.7 in ln, gives the fixed grid at the first plan). The stacked NLP is
+the same structure bound to the new values (:meth:`CollocationProblem.bind`, no rebuild); the
+windows and the applied feedforward come from the run's kinematic tables
+(:mod:`controllers.model_windows`). Same cell: J = 3.4e-3 at t_a = 0.1 s. With scenarios all at
+factor 1 the tree is ``mpc-adaptive``'s NLP S times (``tests/test_mpc_robust_adaptive.py``).
 """
 
 from __future__ import annotations

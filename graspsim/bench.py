@@ -186,6 +186,8 @@ def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, r
     alpha, beta; Newton SQP on the tree, and IPOPT on the stacked NLP for comparison) re-plans every
     ``robust_horizon`` over the reference ``robust_reference`` (None: the scenario's; the solve's
     size is the horizon's, not the run's); a warm solve's time is the whole re-plan's solve call.
+    ``mpc-robust-adaptive`` likewise, its tree re-centred on the joint EKF's estimate at each re-plan
+    (``per_replan_ms``: the re-plan with the re-binding of the nine scenarios, mean over the run).
     """
     sc = replace(scenario.with_noise(5.0, 5.0, seed=0), tissue=replace(scenario.tissue, alpha=60.0),
                  model=replace(scenario.tissue, alpha=25.0))
@@ -204,14 +206,16 @@ def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, r
         "per_replan_ms": 1e3 * wall / max(1, len(ad.solves)), "n_solves": len(ad.solves),
         "applied_horizon_s": adaptive_horizon, "run_wall_s": wall}
     rsc = sc if robust_reference is None else replace(sc, reference_spec=robust_reference)
-    for key, tree_solver in (("mpc_robust_solve_ms", "sqp"), ("mpc_robust_ipopt_solve_ms", "ipopt")):
-        rb = make("mpc-robust", applied_horizon=robust_horizon, tree_solver=tree_solver)
+    for key, name, tree_solver in (("mpc_robust_solve_ms", "mpc-robust", "sqp"),
+                                   ("mpc_robust_ipopt_solve_ms", "mpc-robust", "ipopt"),
+                                   ("mpc_robust_adaptive_solve_ms", "mpc-robust-adaptive", "sqp")):
+        rb = make(name, applied_horizon=robust_horizon, tree_solver=tree_solver)
         rb.reset(rsc.for_controllers())  # builds the stacked NLPs outside the timed run
         t0 = time.perf_counter()
         try:
             run(rb, rsc, backend="ode")
         except Exception as exc:
-            raise BenchFailed("mpc-robust", f"{type(exc).__name__}: {exc}") from exc
+            raise BenchFailed(name, f"{type(exc).__name__}: {exc}") from exc
         warm = [s for s in rb.solves if s.get("warm")]
         walls = np.array([s["wall_time"] for s in warm]) * 1e3
         out[key] = {
@@ -220,7 +224,8 @@ def mpc_learning_solves(scenario: Scenario, *, adaptive_horizon: float = 0.01, r
             "iterations_median": float(np.median([s["iterations"] for s in warm])) if warm else float("nan"),
             "n_solves": len(rb.solves), "scenarios": len(rb.grid), "applied_horizon_s": robust_horizon,
             "t_final_s": rsc.reference_spec.t_final, "run_wall_s": time.perf_counter() - t0,
-            "solver": tree_solver, "sqp_solves": rb.info()["sqp_solves"]}
+            "solver": tree_solver, "sqp_solves": rb.info()["sqp_solves"],
+            "per_replan_ms": 1e3 * (time.perf_counter() - t0) / max(1, len(rb.solves))}
     return out
 
 

@@ -146,3 +146,61 @@ def test_task_sizes_follow_the_cost_of_a_run():
     assert size["mpc-robust"] == 1 and size["pid"] >= 20
     assert size["mpc"] == 10 * size["mpc@applied_horizon=0.1"] or size["mpc@applied_horizon=0.1"] == 1
     assert size["mpc-adaptive"] < size["mpc"]
+
+
+def _children(pid: int) -> set[int]:
+    """Live processes whose parent is ``pid`` (Linux /proc)."""
+    import os
+
+    out = set()
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.add(int(d))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_stops_the_pool_workers(tmp_path):
+    """SIGTERM to a sweep on 2 workers: the command exits 130 with the resume line and its workers
+    stop with it (before, SIGTERM ended the parent alone and its workers computed on for minutes)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "graspsim", "mismatch", "--alpha-scale", "0.5,1,2", "--beta-scale", "1",
+           "--seeds", "20", "--controllers", "mpc-adaptive", "--workers", "2", "--no-progress",
+           "--out", str(tmp_path / "out")]
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        kids: set[int] = set()
+        while len(kids) < 2 and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.2)
+            kids = _children(p.pid)
+        assert len(kids) >= 2, "the pool's workers did not start"
+        time.sleep(1.0)  # the workers are in their first task
+        p.send_signal(signal.SIGTERM)
+        err = p.communicate(timeout=60)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130 and "interrupted" in err
+    deadline = time.monotonic() + 15
+    while any(_alive(k) for k in kids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(k) for k in kids)

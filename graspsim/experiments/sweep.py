@@ -413,6 +413,22 @@ def run_seeds(spec: ControllerSpec, scenario: Scenario, seeds: Iterable[int], *,
 # -- executors -------------------------------------------------------------------------
 
 
+def _interrupt_on_sigterm() -> Callable[[], None]:
+    """SIGTERM as Ctrl-C while a pool runs (the caller's ``finally`` then stops the workers; SIGTERM's
+    default would end this process alone and leave them computing); returns the undo."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, old)
+
+
 class LocalExecutor:
     """Tasks in this process (``workers = 1``) or in a pool of ``spawn``\\ ed processes."""
 
@@ -440,6 +456,7 @@ class LocalExecutor:
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
                                    initializer=initializer, initargs=initargs)
         finished_all = False
+        on_term = _interrupt_on_sigterm()
         try:
             # Keep a bounded number of tasks in flight: memory stays flat however large the sweep.
             pending = iter(tasks)
@@ -458,8 +475,13 @@ class LocalExecutor:
             finished_all = True
         finally:
             # Done: wait for the idle workers to exit, so that their memory is given back before
-            # the caller goes on (reproduce re-runs traces in this process). Interrupted: do not wait.
+            # the caller goes on (reproduce re-runs traces in this process). Interrupted: do not
+            # wait, and stop the workers' running tasks (their records are lost, the finished kept).
+            if not finished_all:
+                for proc in multiprocessing.active_children():
+                    proc.terminate()
             pool.shutdown(wait=finished_all, cancel_futures=not finished_all)
+            on_term()
 
     def close(self) -> None:
         pass
