@@ -464,11 +464,11 @@ class RobustMPC(JointEKFEstimate, MPC):
             trees[opts].method = self.tree_solver
         self._problem = trees[self.transcription]
         self._problem_cold = trees[self._cold]
+        for tree in (self._problem, self._problem_cold):  # undo the last adaptive run's re-binding
+            tree.problems = [problem(m, scenario.task_weights, self.n_intervals, tree.options) for m in models]
         self._ref_tables = {0: self._problem.reference_table(None, self._n_mesh)}  # every scenario's windows
         if self.tree_solver == "sqp":
             self._problem.sqp()  # built with the tree (once per grid and structure), not in the first re-plan
-        for tree in (self._problem, self._problem_cold):  # undo the last adaptive run's re-binding
-            tree.problems = [problem(m, scenario.task_weights, self.n_intervals, tree.options) for m in models]
         t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
         if self.transcription.feedforward:  # the applied force is scenario 1's u_ff + delta
             self._uff = feedforward_force(refs[0], t_mid)
