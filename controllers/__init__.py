@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from graspsim.controllers.base import CompiledLaw, Controller, available, make
+from graspsim.controllers.core.base import CompiledLaw, Controller, available, make
 
 __all__ = ["CompiledLaw", "Controller", "available", "make"]

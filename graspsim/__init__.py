@@ -8,3 +8,5 @@ interface (:mod:`graspsim.plants`), one closed-loop runner (:mod:`graspsim.runne
 from __future__ import annotations
 
 __version__ = "0.1.0"
+"""The one version source: pyproject.toml reads it (``[tool.setuptools.dynamic]``), the wheel's
+metadata and ``graspsim --version`` carry it."""

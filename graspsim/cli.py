@@ -18,17 +18,37 @@ from graspsim.errors import ConfigError, GraspsimError
 COMMANDS = ("run", "crosscheck", "tune_pid", "reproduce", "map", "mismatch", "mpc_study", "bench", "view", "identify")
 
 
+EXAMPLES = """examples:
+  graspsim run --controller fldb --input-noise 5 --output-noise 5 --json
+  graspsim map --input-noise 0:10:6 --output-noise 0:10:6 --seeds 10 --out out/map
+  graspsim <command> --help
+
+One grammar for every command: --out is a folder, --controllers a comma-separated list of specs
+(NAME@KEY=VALUE...), --seed the first seed and --seeds how many, and a list of values is a,b,c or
+START:STOP:COUNT (graspsim.experiments.grammar). A command that runs one condition takes one
+noise level; a sweep (map) takes a list."""
+
+
 class _Parser(argparse.ArgumentParser):
+    """argparse with whole option names only (no abbreviations), help texts as written, and bad
+    input as one line with exit code 2."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # one line, exit 2 (argparse's own contract)
         self.exit(2, f"graspsim: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="graspsim", description=__doc__.splitlines()[0])
+    """The ``graspsim`` parser with every subcommand (for the docs: sphinx-argparse's ``:func:``)."""
+    parser = _Parser(prog="graspsim", description=__doc__.split("\n\n", 1)[0], epilog=EXAMPLES)
     from graspsim import __version__
 
     parser.add_argument("--version", action="version", version=f"graspsim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     for name in COMMANDS:
         module = importlib.import_module(f"graspsim.commands.{name}")
         p = module.add_parser(sub)

@@ -1,7 +1,7 @@
 """The MPC problem of Sec. IV-D posed in do-mpc (optional extra ``[compare]``), for ``graspsim bench``.
 
 An independent second implementation of the same discretised problem, to compare solve times
-and optimal costs with :class:`graspsim.controllers.transcription.CollocationProblem`:
+and optimal costs with :class:`graspsim.controllers.optimal.transcription.CollocationProblem`:
 
 * the same horizon (``K`` intervals of ``h``), the same held force per interval and the same
   collocation (Radau, degree d, one finite element per interval: do-mpc's
@@ -29,7 +29,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from graspsim.controllers.transcription import CollocationProblem
+from graspsim.controllers.optimal.transcription import CollocationProblem
 from graspsim.cost import stage_cost
 from graspsim.tissue import casadi_dynamics
 
@@ -107,7 +107,7 @@ class DoMPCProblem:
         self.mpc = mpc
 
     def _tvp_fun(self, t_now):
-        ref = self.problem.reference_samples(self.reference, self._t)
+        ref = self.problem.reference_samples(self.reference, self._t).points[:, :, :3]  # (K, d, x1r x2r ur)
         K, h = self.problem.K, self.problem.h
         for k in range(K + 1):  # entry K is read by the terminal term only (which does not use it)
             kk = min(k, K - 1)

@@ -6,7 +6,7 @@ with :func:`graspsim.plants.ode.ode_sample_step` (the paper's 2-state plant) or 
 n-state step of a tissue model (:func:`graspsim.plants.ode.tissue_sample_step`), for
 MuJoCo with :func:`graspsim.plants.native.mujoco_sample_step` (any tissue: its
 internal states ride in ``d.act``). The state ``x`` is (x1, x2, z_1..z_n). Both call the same law
-functions as the plain loop of :mod:`graspsim.runner` (:mod:`graspsim.controllers.laws`),
+functions as the plain loop of :mod:`graspsim.runner` (:mod:`graspsim.controllers.core.laws`),
 so the two paths compute the same numbers; ``tests/test_runner.py`` checks it.
 The loops release the GIL (``nogil``), so runs in threads run in parallel.
 """
@@ -16,7 +16,7 @@ from __future__ import annotations
 from numba import njit
 
 from graspsim import jitcache
-from graspsim.controllers.laws import evaluate
+from graspsim.controllers.core.laws import evaluate
 from graspsim.loopbody import OK, command_diverged, measure, state_diverged
 from graspsim.plants.ode import ode_sample_step
 

@@ -1,7 +1,7 @@
 """The classical fixed-step RK4 of Eq. 3: the analytic plant's integrator and the EKF's model step.
 
 It lives in the physics layer, beside the dynamics it integrates, so that the ODE
-backend (:mod:`graspsim.plants.ode`) and the estimators (:mod:`graspsim.controllers.estimators`)
+backend (:mod:`graspsim.plants.ode`) and the estimators (:mod:`graspsim.controllers.estimation.state_ekf`)
 share one definition without a controller importing a backend.
 """
 

@@ -2,11 +2,12 @@
 
 numba's own cache sits beside the source (``__pycache__``) and checks only the timestamp of the
 file that defines a function, not the laws and plants compiled into it. Here the cache of every
-graspsim function lives in ``<cache root>/numba/<digest>``, where the digest covers every source
-file that compiled code may inline (this package's modules, its plants and its controllers) and
-the numba version. A changed source is a new directory, so nothing is ever deleted or overwritten
-in place: two processes starting at once at most compile the same loop twice, and numba writes
-each cache file under a temporary name and renames it into place.
+graspsim function lives in ``<cache root>/numba/<digest>``, where the digest is the one of the
+result stores (:mod:`graspsim.sourcedigest`: every source file that computes a run, the
+controllers' subpackages included) salted by the numba version. A changed source is a new
+directory, so nothing is ever deleted or overwritten in place: two processes starting at once at
+most compile the same loop twice, and numba writes each cache file under a temporary name and
+renames it into place.
 
 The cache root is ``$GRASPSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/graspsim``, else
 ``~/.cache/graspsim``. If it cannot be written, numba compiles in memory (no cache).
@@ -14,7 +15,6 @@ The cache root is ``$GRASPSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/graspsim``, el
 
 from __future__ import annotations
 
-import hashlib
 import os
 from functools import lru_cache
 from pathlib import Path
@@ -25,8 +25,6 @@ from numba.core import caching
 # numba 0.60 names these with a leading underscore; later releases without
 CacheImpl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
 UserProvidedCacheLocator = getattr(caching, "UserProvidedCacheLocator", None) or caching._UserProvidedCacheLocator
-
-_PACKAGE = Path(__file__).resolve().parent
 
 
 def cache_root() -> Path:
@@ -39,27 +37,12 @@ def cache_root() -> Path:
 
 
 @lru_cache(maxsize=1)
-def _source_dirs() -> tuple[Path, ...]:
-    """graspsim's own folders of Python source (``graspsim.controllers`` may live elsewhere)."""
-    import importlib.util
-
-    ctrl = Path(importlib.util.find_spec("graspsim.controllers").origin).resolve().parent
-    return (_PACKAGE, _PACKAGE / "plants", _PACKAGE / "tissues", ctrl)
-
-
-def _compiled_sources() -> list[Path]:
-    """Every file whose code a compiled graspsim loop may contain."""
-    return [f for d in _source_dirs() for f in sorted(d.glob("*.py"))]
-
-
-@lru_cache(maxsize=1)
 def source_digest() -> str:
-    """sha256 of the compiled sources and the numba version (16 hex digits)."""
-    h = hashlib.sha256(numba.__version__.encode())
-    for f in _compiled_sources():
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()[:16]
+    """The digest of the source a compiled loop may contain (:func:`graspsim.sourcedigest.digest`,
+    the same file set as the result stores'), salted by the numba version (16 hex digits)."""
+    from graspsim.sourcedigest import digest
+
+    return digest(f"numba {numba.__version__}")[:16]
 
 
 def numba_cache_dir() -> Path:
@@ -77,7 +60,9 @@ class _GraspsimCacheLocator(UserProvidedCacheLocator):
 
     @classmethod
     def from_function(cls, py_func, py_file):
-        if Path(py_file).resolve().parent not in _source_dirs():
+        from graspsim.sourcedigest import in_digest
+
+        if not in_digest(py_file):
             return None
         self = cls(py_func, py_file)
         try:

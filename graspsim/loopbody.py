@@ -10,7 +10,7 @@ the runaway position. The three loops that do this share these functions:
 * the dm_control task of :mod:`graspsim.plants.env` (its observation is :func:`measure`;
   its reward is the stage cost of :func:`graspsim.cost.stage_cost`).
 
-Each is the arithmetic the loops did before, term for term, so every number is unchanged
+The plain and the compiled loop call the same functions, term for term
 (``tests/test_runner.py``: compiled = plain; ``tests/test_env.py``: the task = the runner).
 This module sits beside the physics (it imports nothing of the loops), so a plant may use it.
 """

@@ -17,7 +17,7 @@ every result. The ``paper`` preset picks the values its numbers imply:
 * ``measurement = "position_velocity"``: feedback controllers receive position
   and velocity, each with output noise.
 
-Truth and belief (issue 9, Sec. 3). A :class:`Scenario` holds the plant's tissue,
+Truth and belief. A :class:`Scenario` holds the plant's tissue,
 ``tissue`` (the truth), and the controllers' model of it, ``model`` (the belief;
 None: equal to the truth, the paper's case). The rule:
 
@@ -49,11 +49,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+from graspsim import tissues
 from graspsim.errors import ConfigError, require_choice, require_positive
 from graspsim.noise import NoiseSpec, validate_seed
 from graspsim.params import CostWeights, TissueParams
 from graspsim.reference import Reference, ReferenceSpec, sampled_reference
-from graspsim import tissues
 from graspsim.tissues.base import TissueRecord
 from graspsim.tissues.exponential import ExponentialParams
 

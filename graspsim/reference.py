@@ -30,7 +30,6 @@ from graspsim.errors import ConfigError, require_choice, require_nonnegative, re
 from graspsim.params import TissueParams
 from graspsim.tissue import steady_input, steady_position
 
-
 CORNER_SHAPES = ("cosine", "parabolic")
 
 

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from graspsim.controllers import laws
-from graspsim.controllers.base import Controller
+from graspsim.controllers.core import laws
+from graspsim.controllers.core.base import Controller
 from graspsim.cost import Cost, quadratic_cost
 from graspsim.errors import ConfigError, SimulationDiverged
 from graspsim.fastloop import segment_for
@@ -106,7 +106,8 @@ def run(
     if noise is None:
         noise = draw_noise(scenario.noise, n, seed=scenario.seed, tissue=scenario.tissue)
     elif any(np.shape(a) != (n,) for a in (noise.input, noise.position, noise.velocity)):
-        raise ConfigError("noise", tuple(np.shape(noise.input)), f"allowed: streams of shape ({n},), one value per sample")
+        raise ConfigError("noise", tuple(np.shape(noise.input)),
+                          f"allowed: streams of shape ({n},), one value per sample")
     measure_velocity = scenario.conventions.measurement == "position_velocity"
     runaway = scenario.conventions.runaway_position
 
@@ -144,8 +145,10 @@ def run(
     du = (uas if conv.cost_control == "applied" else us) - u_ref
     e2 = xs[:n, 1] - x2r[:n]
     costs = {
-        "measured": quadratic_cost(ys[:, 0] - x1r[:n], e2, du, sample_period=dt, weights=scenario.weights, tissue=scenario.tissue),
-        "true": quadratic_cost(xs[:n, 0] - x1r[:n], e2, du, sample_period=dt, weights=scenario.weights, tissue=scenario.tissue),
+        "measured": quadratic_cost(ys[:, 0] - x1r[:n], e2, du, sample_period=dt, weights=scenario.weights,
+                                   tissue=scenario.tissue),
+        "true": quadratic_cost(xs[:n, 0] - x1r[:n], e2, du, sample_period=dt, weights=scenario.weights,
+                               tissue=scenario.tissue),
     }
     config = {
         "scenario": scenario.as_dict(),

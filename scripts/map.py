@@ -1,4 +1,6 @@
-"""Fig. 6 with honest statistics: the best controller over the input x output noise plane; a thin wrapper of ``graspsim map``.
+"""Fig. 6 with honest statistics: the best controller over the input x output noise plane.
+
+A thin wrapper of ``graspsim map``.
 
     python scripts/map.py [options of graspsim map]
 """

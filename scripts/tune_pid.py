@@ -1,6 +1,6 @@
 """PSO beside grid search for the PID gains (Sec. IV-A); a thin wrapper of ``graspsim tune-pid``.
 
-    python scripts/tune_pid.py [--seed 0] [--particles 16] [--iterations 20] [--points 8] [--out result.json]
+    python scripts/tune_pid.py [--seed 0] [--particles 16] [--iterations 20] [--points 8] [--out out/tune_pid]
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The controllers may believe any tissue model (issue 9, Sec. 2-3): scenario, CLI, FLDB, the n-state EKF."""
+"""The controllers may believe any tissue model: scenario, CLI, FLDB, the n-state EKF."""
 
 from __future__ import annotations
 
@@ -7,24 +7,24 @@ import json
 import numpy as np
 import pytest
 import scipy.signal as signal
+from conftest import SHORT_REFERENCE
 
 from graspsim import tissues
-from graspsim.controllers import laws, make
-from graspsim.controllers.estimators import (
+from graspsim.controllers import make
+from graspsim.controllers.core import laws
+from graspsim.controllers.estimation.state_ekf import (
     EKFSettings,
     ExtendedKalmanFilter,
     ExtendedKalmanFilterN,
     ekf_n_layout,
     estimator,
 )
-from graspsim.controllers.fldb import deadbeat_coefficients
+from graspsim.controllers.feedback.fldb import deadbeat_coefficients
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
-
-from conftest import SHORT_REFERENCE
 
 QLV = tissues.make("qlv")
 KV = tissues.make("kelvin-voigt", k=400.0, c=2.0)

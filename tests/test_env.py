@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from graspsim.controllers import make
 from graspsim.plants import make_plant
 from graspsim.plants.env import grasp_environment

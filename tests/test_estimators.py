@@ -1,12 +1,13 @@
-"""The extended Kalman filter of controllers.estimators on the position alone."""
+"""The extended Kalman filter of graspsim.controllers.estimation.state_ekf on the position alone."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from graspsim.controllers import laws, make
-from graspsim.controllers.estimators import EKFSettings, ExtendedKalmanFilter, ekf_predict, initial_state
+from graspsim.controllers import make
+from graspsim.controllers.core import laws
+from graspsim.controllers.estimation.state_ekf import EKFSettings, ExtendedKalmanFilter, ekf_predict, initial_state
 from graspsim.errors import ConfigError
 from graspsim.integrator import rk4_step
 from graspsim.presets import Scenario

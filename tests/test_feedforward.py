@@ -2,16 +2,15 @@
 
 import numpy as np
 import pytest
+from conftest import SHORT_REFERENCE
 from scipy.integrate import quad
 
 from graspsim import tissues
 from graspsim.controllers import make
-from graspsim.controllers.feedforward import feedforward, feedforward_force, reference_states
+from graspsim.controllers.feedback.feedforward import feedforward, feedforward_force, reference_states
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run
-
-from conftest import SHORT_REFERENCE
 
 RECORDS = {
     "exponential": tissues.make("exponential"),

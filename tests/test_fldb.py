@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import scipy.signal as signal
 
-from graspsim.controllers.base import make
-from graspsim.controllers.fldb import FLDB, deadbeat_coefficients
-from graspsim.controllers.pid import PID
+from graspsim.controllers.core.base import make
+from graspsim.controllers.feedback.fldb import FLDB, deadbeat_coefficients
+from graspsim.controllers.feedback.pid import PID
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario

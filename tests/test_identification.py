@@ -1,4 +1,4 @@
-"""Online identification (issue 10 Sec. 1, 2, 5, 7): the joint EKF, the grid RLS and fldb-adaptive.
+"""Online identification: the joint EKF, the grid RLS and fldb-adaptive.
 
 Truths we did not write: convergence to the plant's parameters, the chi-square law of the
 EKF's normalised estimation error, the curve alpha (e^{beta p0} - 1) = F0 of the hold, the
@@ -15,8 +15,7 @@ import pytest
 
 from graspsim.cli import main
 from graspsim.controllers import make
-from graspsim.controllers.fldb import deadbeat_coefficients
-from graspsim.controllers.identification import (
+from graspsim.controllers.estimation.identification import (
     JointEKFSettings,
     ProbeSettings,
     RLSSettings,
@@ -24,6 +23,7 @@ from graspsim.controllers.identification import (
     log_covariances,
     replay,
 )
+from graspsim.controllers.feedback.fldb import deadbeat_coefficients
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Scenario
@@ -50,7 +50,11 @@ def test_ekf_noise_free_with_excitation_converges_to_the_truth():
     this is a 3 % test at worst, not a vacuous one; measured: error 2e-5, sigma 1.1e-3).
     """
     sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL)
-    ctrl = make("fldb-adaptive", ekf=JointEKFSettings(walk_std=(1e-4, 1e-4, 1e-4)), probe=ProbeSettings(signal="reference", amplitude=2e-3, frequency=2.0, taper=0.1))
+    ctrl = make(
+        "fldb-adaptive",
+        ekf=JointEKFSettings(walk_std=(1e-4, 1e-4, 1e-4)),
+        probe=ProbeSettings(signal="reference", amplitude=2e-3, frequency=2.0, taper=0.1),
+    )
     r = run(ctrl, sc)
     e = r.controller_info["estimates"]
     for name, true in (("alpha", TRUTH.alpha), ("beta", TRUTH.beta)):
@@ -341,7 +345,7 @@ def test_the_4_state_predict_is_the_general_one():
     block is the 4-state step exactly in algebra (the 5th state's walk only adds to P[4, 4]);
     round-off bound 1e-12 of the entries' scale.
     """
-    from graspsim.controllers.identification import NMAX, _P, joint_ekf_predict
+    from graspsim.controllers.estimation.identification import _P, NMAX, joint_ekf_predict
 
     sc = Scenario(tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0)
     ep4, s4 = estimator_arrays("ekf", sc)

@@ -21,7 +21,9 @@ from graspsim.controllers import make
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
-sc = Scenario(reference_spec=ReferenceSpec(hold_start=0.4, hold_end=0.6, ramp_down_end=0.9, corner_width=0.1, t_final=1.0))
+sc = Scenario(
+    reference_spec=ReferenceSpec(hold_start=0.4, hold_end=0.6, ramp_down_end=0.9, corner_width=0.1, t_final=1.0)
+)
 print(repr(run(make("fldb"), sc, fast=True).cost.total))
 """
 

@@ -1,4 +1,4 @@
-"""Typed law records (issue 9 Sec. 5): one layout, written by the record's fields, read by the laws."""
+"""Typed law records: one layout, written by the record's fields, read by the laws."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from graspsim.controllers import laws
-from graspsim.controllers.base import CompiledLaw
-from graspsim.controllers.lawparams import (
+from graspsim.controllers.core import laws
+from graspsim.controllers.core.base import CompiledLaw
+from graspsim.controllers.core.lawparams import (
     EstimatorParams,
     FLDBAdaptiveParams,
     FLDBParams,

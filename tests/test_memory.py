@@ -1,4 +1,4 @@
-"""What a process keeps in memory (issue 8, section 5): the open-loop NLP is built once per sweep,
+"""What a process keeps in memory: the open-loop NLP is built once per sweep,
 dropped once solved, and freed pages go back to the OS. Numbers never change because of it.
 
 The memory figures themselves (peak of ``reproduce`` and ``map``) are measured by ``graspsim bench``.
@@ -13,7 +13,7 @@ import psutil
 import pytest
 
 from graspsim import heap
-from graspsim.controllers import olopt, transcription
+from graspsim.controllers.optimal import olopt, transcription
 from graspsim.experiments.store import ResultStore
 from graspsim.experiments.sweep import (
     ControllerSpec,

@@ -1,4 +1,4 @@
-"""Truth and belief, separately (issue 9, Sec. 3) and the robustness map ``graspsim mismatch`` (Sec. 4)."""
+"""Truth and belief kept apart, and the robustness map ``graspsim mismatch``."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import pytest
 from scipy.optimize import brentq
 
 from graspsim.controllers import make
-from graspsim.controllers.estimators import ekf_params
-from graspsim.controllers.fldb import deadbeat_coefficients
+from graspsim.controllers.estimation.state_ekf import ekf_params
+from graspsim.controllers.feedback.fldb import deadbeat_coefficients
 from graspsim.errors import ConfigError
-from graspsim.experiments import mismatch
+from graspsim.experiments import grammar, mismatch
 from graspsim.params import CostWeights, TissueParams
 from graspsim.presets import Conventions, Scenario
 from graspsim.tissue import steady_input
@@ -22,6 +22,13 @@ from graspsim.tissue import steady_input
 LIVER = TissueParams()
 BELIEF = TissueParams(mass=2.5, damping=0.8, alpha=40.0, beta=12.0)
 
+
+
+def _png_size(path) -> tuple[int, int]:
+    """(width, height) of a PNG from its IHDR header, after checking the PNG signature."""
+    raw = path.read_bytes()
+    assert raw[:8] == b"\x89PNG\r\n\x1a\n" and raw[12:16] == b"IHDR", f"{path.name} is not a PNG"
+    return int.from_bytes(raw[16:20], "big"), int.from_bytes(raw[20:24], "big")
 
 def _same_task_truths():
     """Two truths that set the same task (hold position, peak force) but differ in every parameter.
@@ -191,14 +198,14 @@ def test_fldb_with_the_right_model_holds_exactly():
 
 # ------------------------------------------------------------------ the map
 def test_parse_scales():
-    assert mismatch.parse_scales("0.33:3:9", "--alpha-scale")[0] == pytest.approx(0.33)
-    v = mismatch.parse_scales("0.33:3:9", "--alpha-scale")
+    assert grammar.parse_scales("0.33:3:9", "--alpha-scale")[0] == pytest.approx(0.33)
+    v = grammar.parse_scales("0.33:3:9", "--alpha-scale")
     assert v[-1] == pytest.approx(3.0) and len(v) == 9
     assert np.allclose(np.diff(np.log(v)), math.log(3 / 0.33) / 8)  # log-spaced
-    assert mismatch.parse_scales("0.5,2", "x") == (0.5, 2.0)
+    assert grammar.parse_scales("0.5,2", "x") == (0.5, 2.0)
     for bad in ("0:3:9", "-1:3:3", "3:1:4", "1:2:0", "1:2", "a", "nan", "1:inf:3", "0", "1,1"):
         with pytest.raises(ConfigError):
-            mismatch.parse_scales(bad, "--alpha-scale")
+            grammar.parse_scales(bad, "--alpha-scale")
 
 
 def test_cell_truth_scales_the_model():
@@ -238,7 +245,9 @@ def test_model_options_from_flags_and_toml(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text('[tissue]\nalpha = 30.0\n[model.tissue]\nname = "exponential"\nbeta = 10.0\n')
     s = scenario_from_args(p.parse_args(["run", "--config", str(cfg), "--model-mass", "4"]))
-    assert (s.tissue.alpha, s.belief.alpha, s.belief.beta, s.belief.mass, s.tissue.beta) == (30.0, 30.0, 10.0, 4.0, 15.0)
+    assert (s.tissue.alpha, s.belief.alpha, s.belief.beta, s.belief.mass, s.tissue.beta) == (
+        30.0, 30.0, 10.0, 4.0, 15.0
+    )
     for text in ('[model.tissue]\npeak_force = 3.0\n', '[model.tissue]\nname = "nonsense"\n', '[model]\nalpha = 3.0\n',
                  '[model.tissue]\nalpha = -3.0\n'):
         cfg.write_text(text)
@@ -260,6 +269,9 @@ def test_tiny_mismatch_map_writes_and_resumes(tmp_path, capsys):
     assert main(argv) == 0
     for f in ("results.csv", "results.json", "mismatch_map_measured.png", "mismatch_map_true.png", "store.sqlite"):
         assert (out / f).is_file(), f
+    for f in ("mismatch_map_measured.png", "mismatch_map_true.png"):
+        # a winner panel and one J panel per controller, each 4.2 x 4 in at 110 dpi
+        assert _png_size(out / f) == (round(4.2 * 3 * 110), round(4 * 110)), f
     res = json.loads((out / "results.json").read_text())
     assert res["sweep"]["n_runs"] == 16 and res["sweep"]["resumed_from"] == 0
     cells = res["cells_measured"]
@@ -272,7 +284,10 @@ def test_tiny_mismatch_map_writes_and_resumes(tmp_path, capsys):
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert len(rows) == 16 and len({r["key"] for r in rows}) == 16
     # a row is the run of its cell's truth under the liver model, redone here directly
-    row = next(r for r in rows if (r["alpha_scale"], r["beta_scale"], r["controller"], r["seed"]) == ("2.0", "0.8", "fldb", "1"))
+    row = next(
+        r for r in rows
+        if (r["alpha_scale"], r["beta_scale"], r["controller"], r["seed"]) == ("2.0", "0.8", "fldb", "1")
+    )
     s = Scenario(tissue=replace(LIVER, alpha=50.0, beta=12.0), model=LIVER,
                  conventions=Conventions(sample_period=1e-3)).with_noise(5.0, 5.0, 1)
     assert float(row["J_measured"]) == run(make("fldb"), s).costs["measured"].total
@@ -291,12 +306,12 @@ def _qlv_scenario(**kw):
 
 
 def test_parse_fractions():
-    v = mismatch.parse_fractions("0:0.8:5", "--relaxation")
+    v = grammar.parse_fractions("0:0.8:5", "--relaxation")
     assert v == (0.0, 0.2, 0.4, 0.6, 0.8)  # linear, inclusive, 0 allowed
-    assert mismatch.parse_fractions("0.5", "x") == (0.5,)
+    assert grammar.parse_fractions("0.5", "x") == (0.5,)
     for bad in ("0:1:3", "-0.1:0.5:3", "0.5:0.2:3", "1", "0:0.5", "x", "nan", "0.2,0.2", "0:0.5:0"):
         with pytest.raises(ConfigError):
-            mismatch.parse_fractions(bad, "--relaxation")
+            grammar.parse_fractions(bad, "--relaxation")
 
 
 def test_qlv_cell_scales_every_tau_and_keeps_the_proportions():
@@ -428,7 +443,7 @@ def test_known_model_bad_value_is_named(text):
     assert "model=" in str(e.value) and "model=truth" in str(e.value)
 
 
-# ------------------------------------------------------------------ issue 10 Sec. 4: learners against the known model
+# ------------------------------------------------------------------ learners against the known model
 def test_learning_goal_counts_by_hand():
     """Three cells, J by hand: the ratio to F@model=truth, within 10 %, and beating the nominal F
     only where F loses more than 10 % (or diverged)."""
@@ -464,6 +479,8 @@ def test_tiny_mismatch_map_reports_the_learning_goal(tmp_path, capsys):
             "--workers", "1", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     assert (out / "mismatch_learning_measured.png").is_file()
+    w, h = _png_size(out / "mismatch_learning_measured.png")
+    assert h == round(4.6 * 110) and w >= round(6.5 * 110), (w, h)
     res = json.loads((out / "results.json").read_text())
     g = res["learning_measured"]["fldb-adaptive"]
     for row, cell in zip(g["ratios"], res["cells_measured"]):

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from graspsim.controllers import make
-from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions
+from graspsim.controllers.optimal.transcription import CollocationProblem, TranscriptionOptions
 from graspsim.errors import ConfigError, SolverError
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
@@ -229,7 +229,7 @@ def test_fast_solver_equals_cold_ipopt(noisy_mpc):
     Both solvers stop at tol = 1e-10 on the scaled KKT conditions (objective J/rho and states
     O(1)): their optima then agree to ~1e-10 in u and, J being stationary there, closer in J
     (measured over the paper's 2000 re-plans: 3e-10 relative in J, 9e-11 N in u). The allowed
-    1e-6 relative (issue 5's criterion) is 1e4 times the solver tolerance yet far below any
+    1e-6 relative is 1e4 times the solver tolerance yet far below any
     modelling difference (the mesh changes J by ~1e-3): a wrong warm start, a solve stopped
     early or a mis-ordered structure shows up at 1e-4 or more.
     """
@@ -278,8 +278,8 @@ def test_a_failed_replan_applies_the_last_plans_continuation(short, monkeypatch,
     """The 3rd re-plan (t_p = 1 s; t_a = 0.1 s, 10 intervals, or 5 ms, inside an interval) fails:
     by default its window gets the 2nd plan's forces for those samples (that plan reaches on), the
     next re-plan starts cold, and the run ends; with ``replan_fallback=False`` the failure ends it."""
-    from graspsim.controllers import transcription
-    from graspsim.controllers.transcription import sample_plan
+    from graspsim.controllers.optimal import transcription
+    from graspsim.controllers.optimal.transcription import sample_plan
 
     real = transcription.CollocationProblem.solve
     calls, sols = [0], []

@@ -1,4 +1,4 @@
-"""mpc-adaptive and mpc-robust (issue 10 Sec. 3, 5, 7).
+"""mpc-adaptive and mpc-robust.
 
 Truths we did not write: ``mpc``'s own plan (a scenario tree of equal scenarios is S copies of
 its NLP), the plant's parameters (the joint EKF's estimates must cover them), and the plain
@@ -14,7 +14,7 @@ import pytest
 
 from graspsim.cli import main
 from graspsim.controllers import make
-from graspsim.controllers.mpc_robust import MAX_SCENARIOS, scenario_grid
+from graspsim.controllers.mpc.robust import MAX_SCENARIOS, scenario_grid
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Scenario
@@ -116,7 +116,9 @@ def test_adaptive_learns_and_beats_the_nominal_mpc():
     assert abs(math.log(e["alpha"] / TRUTH.alpha)) <= 3 * e["log_sigma"]["alpha"]
     assert ad.cost.total < 0.1 * nominal.cost.total
     models = [s["model"]["alpha"] for s in ctrl.info()["solves"]]
-    assert models[0] == pytest.approx(MODEL.alpha, rel=1e-12) and abs(models[-1] - TRUTH.alpha) < abs(models[0] - TRUTH.alpha)
+    assert models[0] == pytest.approx(MODEL.alpha, rel=1e-12) and (
+        abs(models[-1] - TRUTH.alpha) < abs(models[0] - TRUTH.alpha)
+    )
 
 
 def test_adaptive_fast_path_equals_plain_path():
@@ -150,7 +152,7 @@ def test_robust_tree_that_stalls_falls_back_to_the_nominal_plan(short, monkeypat
     SolverError; by default the re-plan is planned on the nominal scenario alone (counted), so a
     tree of the belief alone that stalls at every re-plan is ``mpc`` on IPOPT, each plan solved
     cold: J equal to IPOPT's tolerance (tol 1e-10 on the scaled objective, J/rho ~ 1: 1e-8)."""
-    from graspsim.controllers import mpc_robust
+    from graspsim.controllers.mpc import robust as mpc_robust
     from graspsim.errors import SolverError
 
     real = mpc_robust._nlpsol
@@ -173,17 +175,15 @@ def test_robust_tree_that_stalls_falls_back_to_the_nominal_plan(short, monkeypat
 
 
 @pytest.mark.slow
-def test_robust_tree_stalls_on_the_paper_grasp_and_the_run_goes_on():
-    """The real case (20 s, 5 %/5 %, seed 2): the 3 x 3 tree stalls at the 13th re-plan (IPOPT:
-    Search_Direction_Becomes_Too_Small); the fallback plans it on the nominal model and the grasp ends."""
-    from graspsim.errors import SolverError
-
+def test_robust_tree_plans_the_whole_paper_grasp():
+    """The real case (20 s, 5 %/5 %, seed 2), where IPOPT alone once stalled on the 3 x 3 tree: the
+    tree's Newton SQP (IPOPT as its fallback) plans every one of the 20 intervals, the nominal
+    fallback (tested on a forced stall above) is not needed, and the grasp ends with a finite J."""
     sc = Scenario().with_noise(5.0, 5.0, 2)
-    with pytest.raises(SolverError, match="scenario tree"):
-        run(make("mpc-robust", tree_fallback=False), sc)
     c = make("mpc-robust")
     r = run(c, sc)
-    assert c.info()["tree_fallbacks"] >= 1 and math.isfinite(r.cost.total) and len(c.solves) == 20
+    assert len(c.solves) == 20 and c.info()["tree_fallbacks"] == 0
+    assert math.isfinite(r.cost.total) and r.cost.total > 0
 
 
 def test_adaptive_windows_from_the_kinematic_tables_equal_the_sampled_reference():
@@ -193,7 +193,7 @@ def test_adaptive_windows_from_the_kinematic_tables_equal_the_sampled_reference(
     m, m/s and N is round-off at these magnitudes (<= 0.1 m, <= 100 N)."""
     from dataclasses import replace
 
-    from graspsim.controllers.feedforward import feedforward_force
+    from graspsim.controllers.feedback.feedforward import feedforward_force
 
     sc = Scenario(reference_spec=SHORT, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=2)
     c = make("mpc-adaptive", applied_horizon=0.1)

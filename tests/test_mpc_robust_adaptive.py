@@ -1,4 +1,4 @@
-"""mpc-robust-adaptive: the scenario tree re-centred on the joint EKF's estimate (issue 10 Sec. 3).
+"""mpc-robust-adaptive: the scenario tree re-centred on the joint EKF's estimate.
 
 Truths we did not write: ``mpc-adaptive``'s own plans (a tree of scenarios all equal to the
 estimate is S copies of its NLP), the Mahalanobis distance of the scenarios under the estimate's
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from graspsim.controllers import make
-from graspsim.controllers.identification import NMAX, _P, ident_covariance
+from graspsim.controllers.estimation.identification import _P, NMAX, ident_covariance
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Scenario

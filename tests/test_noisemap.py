@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from graspsim.errors import ConfigError
-from graspsim.experiments import noisemap, stats
+from graspsim.experiments import grammar, noisemap, stats
 
 
 def test_t_interval_against_hand_computation():
@@ -45,12 +45,12 @@ def test_win_fractions_share_ties():
 
 
 def test_parse_levels():
-    assert noisemap.parse_levels("0:10:11", "--input-noise") == tuple(float(i) for i in range(11))
-    assert noisemap.parse_levels("0,2.5,5", "x") == (0.0, 2.5, 5.0)
-    assert noisemap.parse_levels("0:1:4", "x") == (0.0, round(1 / 3, 9), round(2 / 3, 9), 1.0)
+    assert grammar.parse_levels("0:10:11", "--input-noise") == tuple(float(i) for i in range(11))
+    assert grammar.parse_levels("0,2.5,5", "x") == (0.0, 2.5, 5.0)
+    assert grammar.parse_levels("0:1:4", "x") == (0.0, round(1 / 3, 9), round(2 / 3, 9), 1.0)
     for bad in ("0:10", "10:0:3", "a", "-1,2", "0:10:0"):
         with pytest.raises(ConfigError):
-            noisemap.parse_levels(bad, "--input-noise")
+            grammar.parse_levels(bad, "--input-noise")
 
 
 def _rows(winner_of, inputs, outputs, seeds=8, names=("pid", "fldb", "olopt", "mpc")):
@@ -104,8 +104,76 @@ def test_near_test_exact_one_sided_p_and_ratio():
     assert not far.within and far.p_value == pytest.approx(1.0) and not far.significant
     diverged = stats.near_test(np.r_[best[:9], math.inf], best, names=("a", "b"))
     assert diverged.ratio == math.inf and not diverged.within
-    itself = stats.near_test(best, best, names=("b", "b"))
-    assert itself.ratio == 1.0 and itself.within and itself.significant
+    # Two controllers with the same J on every seed (a tie, not the best compared with itself):
+    # every difference is (factor - 1) J_best > 0, so p is again the single all-positive pattern.
+    tie = stats.near_test(best.copy(), best, names=("a", "b"))
+    assert tie.ratio == pytest.approx(1.0, rel=1e-12) and tie.within
+    assert tie.p_value == pytest.approx(2.0**-10, rel=1e-12) and tie.significant
+    # A tie with factor 1 leaves no nonzero difference: nothing is shown, p = 1.
+    flat = stats.near_test(best.copy(), best, factor=1.0, names=("a", "b"))
+    assert flat.p_value == 1.0 and not flat.significant
+
+
+def _exact_signed_rank_p_greater(d):
+    """P(W+ >= w) under the exact null of the signed-rank test, by enumerating every sign
+    pattern of the ranks (an independent count: no scipy). ``d`` has no zeros and no ties."""
+    d = np.asarray(d, dtype=float)
+    ranks = np.argsort(np.argsort(np.abs(d))) + 1.0
+    w = ranks[d > 0].sum()
+    n = d.size
+    signs = (np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1  # every +/- pattern
+    w_null = signs @ ranks
+    return float(np.mean(w_null >= w - 1e-9))
+
+
+def test_near_test_p_equals_the_enumerated_exact_null_on_mixed_signs():
+    """Mixed signs: the candidate is sometimes above, sometimes below 1.1 J_best. The p-value is
+    compared with a count over all 2^10 sign patterns (exact: only round-off tolerance)."""
+    rng = np.random.default_rng(11)
+    best = rng.uniform(1.0, 2.0, 10)
+    cand = best * rng.uniform(0.9, 1.25, 10)  # both sides of the 10 % line
+    d = 1.1 * best - cand
+    assert (d > 0).any() and (d < 0).any() and len(set(np.abs(d).round(12))) == 10
+    want = _exact_signed_rank_p_greater(d)
+    assert 0.0 < want < 1.0
+    got = stats.near_test(cand, best, names=("a", "b"))
+    assert got.p_value == pytest.approx(want, rel=1e-9)
+    assert got.significant == (want < stats.ALPHA)
+    assert got.ratio == pytest.approx(cand.mean() / best.mean(), rel=1e-12)
+    # Swap the roles of a few seeds: the count changes, and so must the test's p.
+    cand2 = cand.copy()
+    cand2[np.argsort(d)[-3:]] *= 1.3  # the three most comfortable seeds now fall outside
+    d2 = 1.1 * best - cand2
+    want2 = _exact_signed_rank_p_greater(d2)
+    assert want2 > want
+    assert stats.near_test(cand2, best, names=("a", "b")).p_value == pytest.approx(want2, rel=1e-9)
+
+
+def test_cell_near_best_equals_scipy_on_the_raw_per_seed_j():
+    """A map cell's near-best p-values, recomputed from the raw per-seed J with scipy.stats:
+    the one-sided signed-rank test of 1.1 J_best - J_c, and the two-sided paired test of the
+    runner-up against the winner (exact null for n <= 50: round-off tolerance)."""
+    from scipy import stats as sps
+
+    rng = np.random.default_rng(5)
+    seeds = list(range(12))
+    base = rng.uniform(1.0, 2.0, len(seeds))
+    raw = {"a": base, "b": base * rng.uniform(0.97, 1.2, len(seeds)), "c": base * rng.uniform(1.05, 1.6, len(seeds))}
+    per = {k: {s: float(v[s]) for s in seeds} for k, v in raw.items()}
+    cell = noisemap.cell_statistics(per, ["a", "b", "c"])
+    means = {k: v.mean() for k, v in raw.items()}
+    best = min(means, key=means.get)
+    assert cell["winner"] == best
+    for c in ("a", "b", "c"):
+        if c == best:
+            continue
+        d = noisemap.NEAR_FACTOR * raw[best] - raw[c]
+        want = sps.wilcoxon(d, alternative="greater", method="exact").pvalue
+        assert cell["near_best"][c]["p_value"] == pytest.approx(want, rel=1e-9), c
+        assert cell["near_best"][c]["ratio"] == pytest.approx(means[c] / means[best], rel=1e-12)
+    runner = sorted(means, key=means.get)[1]
+    want = sps.wilcoxon(raw[runner] - raw[best], alternative="two-sided", method="exact").pvalue
+    assert cell["runner_up"] == runner and cell["p_value"] == pytest.approx(want, rel=1e-9)
 
 
 def test_coverage_counts_the_cells_a_controller_is_near_the_best_in():

@@ -22,9 +22,9 @@ from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from graspsim.controllers import make
-from graspsim.controllers.feedforward import feedforward_force, sample_times
-from graspsim.controllers.olopt import clear_cache, pontryagin_residual, solve_open_loop, solve_pontryagin_bvp
-from graspsim.controllers.transcription import TranscriptionOptions
+from graspsim.controllers.feedback.feedforward import feedforward_force, sample_times
+from graspsim.controllers.optimal.olopt import clear_cache, pontryagin_residual, solve_open_loop, solve_pontryagin_bvp
+from graspsim.controllers.optimal.transcription import TranscriptionOptions
 from graspsim.errors import SolverError
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario

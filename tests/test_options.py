@@ -14,9 +14,9 @@ import pytest
 
 from graspsim.cli import main
 from graspsim.controllers import available, make
-from graspsim.controllers.base import controller_class
-from graspsim.controllers.estimators import EKFSettings
-from graspsim.controllers.options import controller_options, options_of, parse
+from graspsim.controllers.core.base import controller_class
+from graspsim.controllers.core.options import controller_options, options_of, parse
+from graspsim.controllers.estimation.state_ekf import EKFSettings
 from graspsim.errors import ConfigError
 from graspsim.experiments.store import ResultStore
 from graspsim.experiments.sweep import (
@@ -313,7 +313,8 @@ def test_reproduce_table_fits_variant_labels():
 
     names = ["pid", "pid@label=a-very-long-variant-name"]
     rows = [{"controller": n, "input_noise": c[0], "output_noise": c[1], "seed": 0, "status": "ok",
-             "J_measured": 1.0 + i, "J_true": 1.0 + i} for i, n in enumerate(names) for c in reproduce.CONDITIONS.values()]
+             "J_measured": 1.0 + i, "J_true": 1.0 + i}
+            for i, n in enumerate(names) for c in reproduce.CONDITIONS.values()]
     text = reproduce.format_table(reproduce.summarize(rows, names), names, 1)
     line = next(ln for ln in text.splitlines() if names[1] in ln)
     assert line.split()[:3] == ["none", names[1], "2.000e+00"]

@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from graspsim.controllers import laws
-from graspsim.controllers.base import make
-from graspsim.controllers.pid import PID, PIDGains, PIDOptions
+from graspsim.controllers.core import laws
+from graspsim.controllers.core.base import make
+from graspsim.controllers.feedback.pid import PID, PIDGains, PIDOptions
 from graspsim.errors import ConfigError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
@@ -51,7 +51,9 @@ def test_position_only_measurement_needs_difference_derivative():
     # the backward difference works there, and without noise tracks like the velocity form:
     # (y_k - y_{k-1})/dt is the velocity half a period earlier, an O(dt) change of J.
     j_diff = run(PID(derivative="difference", derivative_filter=0.0), sc).cost.total
-    j_vel = run(PID(derivative="velocity", derivative_filter=0.0), replace(sc, conventions=Conventions(sample_period=1e-3))).cost.total
+    j_vel = run(
+        PID(derivative="velocity", derivative_filter=0.0), replace(sc, conventions=Conventions(sample_period=1e-3))
+    ).cost.total
     assert abs(j_diff - j_vel) / j_vel < 0.05
 
 

@@ -1,4 +1,4 @@
-"""The plant's tissue (issue 9, Sec. 2): an n-state plant on both backends, both loop paths.
+"""The plant's tissue: an n-state plant on both backends, both loop paths.
 
 Truths used: the n-state ODE closed loop against the model's own open-loop RK4 under the
 recorded forces (a second integration of the same ODE); a QLV plant with every g_i = 0
@@ -115,7 +115,9 @@ def cli(*argv, cwd):
     return subprocess.run([sys.executable, "-m", "graspsim", *argv], capture_output=True, text=True, cwd=cwd)
 
 
-SHORT = ["--hold-start", "0.1", "--hold-end", "0.2", "--ramp-down-end", "0.3", "--corner-width", "0.02", "--t-final", "0.4"]
+SHORT = [
+    "--hold-start", "0.1", "--hold-end", "0.2", "--ramp-down-end", "0.3", "--corner-width", "0.02", "--t-final", "0.4"
+]
 
 
 def test_cli_tissue_and_its_parameters(tmp_path, capsys):
@@ -214,7 +216,7 @@ def test_crosscheck_cli_with_a_tissue(capsys):
 
 
 def test_done_when_qlv_truth_exponential_belief_fldb_on_mujoco(capsys):
-    # issue 9's done-when: qlv truth, exponential belief (FLDB mismatched), both backends agree
+    # qlv truth, exponential belief (FLDB mismatched), both backends agree
     from graspsim.cli import main
 
     argv = ["run", "--tissue", "qlv", "--model-tissue", "exponential", "--controller", "fldb", "--json", *SHORT]

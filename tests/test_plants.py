@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from graspsim.controllers import make
 from graspsim import tissue
+from graspsim.controllers import make
 from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
 from graspsim.errors import ConfigError, GraspsimError
 from graspsim.plants import callbacks, make_plant

@@ -1,4 +1,7 @@
-"""PSO (controllers/pso.py, graspsim/tuning.py): known minima, determinism, bounds, failures; PID tuning on tiny budgets."""
+"""PSO (graspsim/tuning/pso.py, graspsim/tuning/pid.py).
+
+Known minima, determinism, bounds, failures; PID tuning on tiny budgets.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from graspsim.controllers.pso import PSOOptions, Status, minimize
-from graspsim.tuning import compare_pso_grid, grid_search_pid, tune_pid
 from graspsim.errors import ConfigError
 from graspsim.presets import Scenario
+from graspsim.tuning import compare_pso_grid, grid_search_pid, tune_pid
+from graspsim.tuning.pso import PSOOptions, Status, minimize
 
 SHIFT = np.array([0.3, -0.7, 1.2])
 
@@ -156,10 +159,45 @@ def test_grid_search_tiny_budget_and_compare():
 def test_diverging_candidates_cost_inf():
     """Kd = 0 with a large Ki is unstable on this plant (Routh: (d+Kd)(k+Kp) < m Ki):
     the run diverges and the candidate costs +inf, never NaN."""
-    from graspsim.tuning import PIDCost, _tuning_scenario
+    from graspsim.tuning.pid import PIDCost, _tuning_scenario
 
     sc = _tuning_scenario(Scenario(), (1.0, 1.0), 0, 1e-3)
     cost = PIDCost(sc)
     f = cost(np.array([[100.0, 8000.0, 0.0], [720.0, 3100.0, 8.0]]))
     assert f[0] == math.inf and math.isfinite(f[1])
     assert cost.n_diverged == 1
+
+
+def test_tuning_lowers_j_against_the_papers_and_the_centre_gains_rerun_independently():
+    """PSO's tuned gains, re-run here through the plain (uncompiled) closed loop on the same tuning
+    noise, cost what the tuning reported and no more than the paper's gains (720, 3100, 8) or the
+    box's centre; the trace's best never rises and ends at the reported J.
+
+    The tuning evaluates candidates on the compiled loop, the re-run uses the Python loop of the
+    same discrete closed loop: equal up to floating-point round-off (rel 1e-9). 6 x 5 runs at 1 ms
+    halve the paper gains' J on this noise (seeds 3 and 7 tried: 0.52x and 0.46x), so the
+    inequality has a wide margin, yet fails a search that returns a poor or random candidate."""
+    from graspsim.controllers.feedback.pid import PID, PIDGains
+    from graspsim.noise import draw_noise
+    from graspsim.runner import run
+    from graspsim.tuning.pid import DEFAULT_NOISE, _tuning_scenario, _tuning_seeds
+
+    seed = 3
+    res = tune_pid(Scenario(), seed=seed, n_particles=6, iterations=4, **TINY)
+    noise_seed, _ = _tuning_seeds(seed)
+    sc = _tuning_scenario(Scenario(), DEFAULT_NOISE, noise_seed, TINY["sample_period"])
+    assert sc.noise.input_pct == 1.0 and sc.noise.output_pct == 1.0  # the tuning noise of Sec. IV-A
+    noise = draw_noise(sc.noise, sc.n_samples, seed=sc.seed, tissue=sc.tissue)
+
+    def J(gains) -> float:
+        return run(PID(gains=PIDGains(*map(float, gains))), sc, backend="ode", fast=False, noise=noise).cost.total
+
+    tuned = J(res.gains.as_array())
+    assert tuned == pytest.approx(res.cost, rel=1e-9)
+    paper, centre = J((720.0, 3100.0, 8.0)), J(np.mean(np.array(TINY["bounds"]), axis=1))
+    assert math.isfinite(paper) and math.isfinite(centre)
+    assert tuned <= paper and tuned <= centre, (tuned, paper, centre)
+    best = [r.best_f for r in res.trace]
+    assert all(a >= b for a, b in zip(best, best[1:]))  # the best never worsens
+    assert best[-1] == res.cost and best[-1] < best[0]  # and the search did improve on its start
+    assert res.trace[-1].best_x == tuple(res.gains.as_array())

@@ -93,7 +93,9 @@ def test_plans_appear_when_they_were_made(mpc_rollout, mpc_recording):
     assert [t for t, _ in actual] == [t for t, _ in plans]
     t_c, pts = actual[3]
     k = int(round(t_c / 1e-4))
-    assert np.allclose(pts[:, 2] * recording.PLAN_POSITION_UNIT, mpc_rollout.x[k : k + 5001 : 100, 0], rtol=1e-6, atol=1e-9)
+    assert np.allclose(
+        pts[:, 2] * recording.PLAN_POSITION_UNIT, mpc_rollout.x[k : k + 5001 : 100, 0], rtol=1e-6, atol=1e-9
+    )
     # the applied part of each plan beside the position: starts at x0 at t_c
     t, v = recording.read_series(mpc_recording, "/both/mpc/plan/position")
     for i, s in enumerate(solves):
@@ -143,7 +145,9 @@ def test_the_blueprint_is_in_the_file(mpc_recording):
     plan = by_name["mpc: plan at the cursor (x: time ahead [10 ms], z: x1 [mm])"]
     assert plan["kind"] == "3D" and "/both/mpc/plan/trajectory" in plan["contents"]
     cost = by_name["both: cost J accumulated"]
-    assert cost["kind"] == "TimeSeries" and set(cost["contents"]) == {"/both/mpc/cost/total", "/both/feedforward/cost/total"}
+    assert cost["kind"] == "TimeSeries" and set(cost["contents"]) == {
+        "/both/mpc/cost/total", "/both/feedforward/cost/total"
+    }
     jaw = by_name["none: jaw and tissue"]
     assert jaw["kind"] == "3D" and set(jaw["contents"]) == {"/none/feedforward/jaw", "/none/feedforward/tissue"}
     # one position and one force panel per run, one cost and one 3-D panel per condition
@@ -187,7 +191,7 @@ def test_cost_accumulates_to_J(tmp_path, cost_state, cost_control):
 
 def test_plan_states_are_bounded(monkeypatch):
     """With room for 3 plans the MPC keeps evenly spaced ones (halving), each the solver's own."""
-    from graspsim.controllers import mpc as mpc_module
+    from graspsim.controllers.mpc import nominal as mpc_module
 
     c = make("mpc", prediction_horizon=0.5, applied_horizon=T_A)
     monkeypatch.setattr(mpc_module, "PLAN_STATE_VALUES", 3 * 3 * (c.n_intervals + 1))
@@ -259,5 +263,7 @@ def test_rerun_is_imported_by_one_module_only():
     import re
 
     pat = re.compile(r"^\s*(import rerun|from rerun[ .])", re.M)
-    hits = [p for d in ("graspsim", "controllers") for p in sorted((ROOT / d).rglob("*.py")) if pat.search(p.read_text())]
+    hits = [
+        p for d in ("graspsim", "controllers") for p in sorted((ROOT / d).rglob("*.py")) if pat.search(p.read_text())
+    ]
     assert [p.relative_to(ROOT).as_posix() for p in hits] == ["graspsim/viz/recording.py"]

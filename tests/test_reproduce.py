@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,17 +17,151 @@ from graspsim.experiments import reproduce
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_paper_costs_are_those_of_sec_v():
-    # Typed again from Sec. V-A..D and the captions of Figs. 3-5, independently of the module.
-    paper = {
-        "none": (6.931e-7, 7.333e-7, 9.145e-5, 5.850e-4),
-        "input": (4.228e-3, 1.033e-3, 3.769e-4, 1.678e-3),
-        "output": (2.686e-4, 6.165e-4, 1.050e-2, 2.910e-2),
-        "both": (3.635e-3, 1.334e-3, 1.080e-2, 3.140e-2),
-    }
-    for cond, (olopt, mpc, fldb, pid) in paper.items():
-        assert reproduce.PAPER_COSTS[cond] == {"olopt": olopt, "mpc": mpc, "fldb": fldb, "pid": pid}
-    assert reproduce.CONDITIONS == {"none": (0, 0), "input": (5, 0), "output": (0, 5), "both": (5, 5)}
+PAPER_CANDIDATES = tuple(d / "shared" / "paper" / "soft-tissue-grasping-paper.md" for d in (ROOT, *ROOT.parents))
+"""shared/ in the checkout or beside it (or beside a folder holding it), as CI lays it."""
+
+
+@pytest.fixture(scope="module")
+def paper_text() -> str:
+    """The paper's text, from the shared/ folder beside the checkout (as CI lays it). Outside CI a
+    checkout without it skips; in CI (CI set) its absence fails, so the check never silently lapses."""
+    for p in PAPER_CANDIDATES:
+        if p.is_file():
+            return p.read_text(encoding="utf-8")
+    if os.environ.get("CI"):
+        pytest.fail(f"the paper is not at any of {[str(p) for p in PAPER_CANDIDATES]}")
+    pytest.skip("shared/paper is not beside this checkout")
+
+
+NUM = r"(\d+\.\d+)\s*(?:×|\\times|\\cdot)\s*10\^\{(-?\d+)\}"
+r"""A number as the paper writes it: 1.678×10^{-3} (prose and captions) or 2.1456 \cdot 10^{-6} (LaTeX)."""
+
+
+def _num(m: re.Match, i: int = 1) -> float:
+    return float(m.group(i)) * 10.0 ** int(m.group(i + 1))
+
+
+def _paper_costs(text: str) -> dict[str, dict[str, float]]:
+    """J per condition and controller as printed in Sec. V-A (prose) and Figs. 3-5 (captions)."""
+    out: dict[str, dict[str, float]] = {}
+    captions = {"input": r"Fig\. 3\.", "output": r"Fig\. 4\.", "both": r"Fig\. 5\."}
+    for cond, head in captions.items():
+        m = re.search(head + r"[^\n]*?Total costs are ([^\n]*)", text)
+        assert m, cond
+        out[cond] = {k.lower(): float(a) * 10.0 ** int(b)
+                     for k, a, b in re.findall(r"(PID|FLDB|OLOPT|MPC)\s*=\s*" + NUM, m.group(1))}
+    # Sec. V-A names each controller in prose, then "(total cost is X)".
+    sec = text[text.index("A. No Noise"):text.index("B. With Added Input Noise")]
+    phrases = {"open loop optimal": "olopt", "model predictive": "mpc", "feedback linearization": "fldb",
+               "pid": "pid"}
+    none: dict[str, float] = {}
+    last = 0
+    for m in re.finditer(r"total cost is " + NUM, sec):
+        before = sec[last:m.start()].lower()
+        named = max(phrases, key=lambda ph: before.rfind(ph))
+        assert before.rfind(named) >= 0, before
+        none[phrases[named]] = _num(m)
+        last = m.end()
+    out["none"] = none
+    return out
+
+
+def test_paper_costs_are_those_printed_in_the_paper(paper_text):
+    """PAPER_COSTS against the numbers parsed from the paper's own text (Sec. V-A, Figs. 3-5)."""
+    parsed = _paper_costs(paper_text)
+    assert set(parsed) == set(reproduce.PAPER_COSTS)
+    for cond, per in parsed.items():
+        assert set(per) == set(reproduce.PAPER_CONTROLLERS), (cond, per)
+        for name, j in per.items():
+            # both are the paper's 4 significant digits: only the float round-off of x 10^k differs
+            assert reproduce.PAPER_COSTS[cond][name] == pytest.approx(j, rel=1e-12), (cond, name)
+
+
+def test_conditions_are_the_noise_levels_of_the_captions(paper_text):
+    """Each caption states its level ("5% added input and output noise"); Sec. V-A has none."""
+    levels = {}
+    for fig, cond in (("3", "input"), ("4", "output"), ("5", "both")):
+        m = re.search(rf"Fig\. {fig}\. Performance of candidate controllers with (\d+(?:\.\d+)?)% added "
+                      r"(input and output|input|output) noise", paper_text)
+        assert m, fig
+        pct, kind = float(m.group(1)), m.group(2)
+        levels[cond] = (pct if "input" in kind else 0.0, pct if "output" in kind else 0.0)
+    assert "A. No Noise" in paper_text
+    levels["none"] = (0.0, 0.0)
+    assert reproduce.CONDITIONS == levels
+
+
+def test_paper_rankings_agree_with_the_prose(paper_text):
+    """The ranking the table compares against (from PAPER_COSTS) says what the prose of Sec. V says:
+    V-A open loop best, PID worst; V-B FLDB best, open loop worst; V-C open loop best; V-D MPC best."""
+    p = reproduce.PAPER_COSTS
+    costs = {c: {n: [v, v] for n, v in p[c].items()} for c in p}
+    s = reproduce.summarize(_rows(costs), list(reproduce.PAPER_CONTROLLERS))["measured"]
+    rank = {c: s[c]["paper_ranking"] for c in s}
+    assert "open loop optimal controller achieves the best performance" in paper_text
+    assert "PID control is the worst" in paper_text
+    assert rank["none"][0] == "olopt" and rank["none"][-1] == "pid"
+    assert ("feedback linearization with deadbeat control is the best and the open loop optimal control is "
+            "the worst") in paper_text
+    assert rank["input"][0] == "fldb" and rank["input"][-1] == "olopt"
+    assert "The open loop optimal control is the best, since it has no feedback" in paper_text
+    assert rank["output"][0] == "olopt"
+    assert "The MPC has the best overall performance" in paper_text
+    assert rank["both"][0] == "mpc"
+
+
+def test_paper_constants_obey_the_papers_relations(paper_text):
+    """Sec. V's constants through the paper's own relations, not retyped: the liver values parsed
+    from the text are the defaults; 50 N on the exponential law alpha (e^(beta x) - 1) holds the
+    printed 73.24 mm; Eq. 25's rho is (73.24e-3 / 50)^2; the hold (Sec. II-B: 50 % of the peak
+    force) is at ln(2) / beta = 46.21 mm."""
+    from graspsim.params import CostWeights, TissueParams
+    from graspsim.reference import Reference, ReferenceSpec
+
+    m = re.search(r"m=(\d+(?:\.\d+)?)kg, d=(\d+(?:\.\d+)?)kg/s, \\alpha=(\d+(?:\.\d+)?)kg/s\^2\$ and "
+                  r"\$\\beta=(\d+(?:\.\d+)?)\$", paper_text)
+    assert m
+    mass, damping, alpha, beta = map(float, m.groups())
+    peak = float(re.search(r"maximum control input is (\d+(?:\.\d+)?)N", paper_text).group(1))
+    x_max = float(re.search(r"maximum position and velocity are (\d+\.\d+)mm", paper_text).group(1)) * 1e-3
+    rho = _num(re.search(r"\\rho = \\left\(.*?\\right\)\^2 = " + NUM, paper_text))
+    t = TissueParams()
+    assert (t.mass, t.damping, t.alpha, t.beta, t.peak_force) == (mass, damping, alpha, beta, peak)
+    # 73.24 mm is printed to 0.005 mm; the force's slope there is alpha beta e^(beta x) = 1125 N/m,
+    # so the printed position gives 50 N to within 1125 x 5e-6 = 5.6e-3 N
+    assert alpha * math.expm1(beta * x_max) == pytest.approx(peak, abs=1125 * 5e-6)
+    assert t.max_position == pytest.approx(x_max, abs=5e-6)
+    # Eq. 25 as printed: (73.24e-3 / 50)^2 rounded to 5 digits, and the code's rho from the law
+    assert (x_max / peak) ** 2 == pytest.approx(rho, abs=0.5e-10)
+    assert CostWeights().rho(t) == pytest.approx(rho, rel=1e-4)
+    ref = Reference(ReferenceSpec(), t)
+    assert alpha * math.expm1(beta * ref.hold_position) == pytest.approx(peak / 2, rel=1e-12)
+    assert ref.hold_position == pytest.approx(math.log(2.0) / beta, rel=1e-12)
+    assert round(ref.hold_position * 1e3, 2) == 46.21
+
+
+def test_paper_controller_settings_are_the_defaults(paper_text):
+    """Sec. V's tuning, parsed from the text: PID gains, FLDB settling time, MPC horizons, t_f."""
+    import inspect
+
+    from graspsim.controllers.feedback.fldb import FLDBOptions
+    from graspsim.controllers.feedback.pid import PIDGains
+    from graspsim.controllers.mpc.nominal import MPC
+    from graspsim.reference import ReferenceSpec
+
+    m = re.search(r"K_p = (\d+)\$, \$K_i = (\d+)\$ and \$K_d = (\d+)\$", paper_text)
+    assert m
+    g = PIDGains()
+    assert (g.kp, g.ki, g.kd) == tuple(map(float, m.groups()))
+    m = re.search(r"settling time t_s for the feedback linearization controller with deadbeat control is set "
+                  r"to (\d+(?:\.\d+)?) second; the prediction horizon t_p for the MPC and the applied control "
+                  r"horizon t_a are both set to (\d+(?:\.\d+)?) second", paper_text)
+    assert m
+    assert FLDBOptions().settling_time == float(m.group(1))
+    sig = inspect.signature(MPC.__init__).parameters
+    assert sig["prediction_horizon"].default == float(m.group(2)) == sig["applied_horizon"].default
+    m = re.search(r"t_0 = (\d+)s\$ and \$t_f = (\d+)s", paper_text)
+    assert m and float(m.group(1)) == 0.0 and ReferenceSpec().t_final == float(m.group(2))
 
 
 def _rows(costs):

@@ -1,4 +1,4 @@
-"""Real-time iteration (controllers/rti.py) against the converged solves of the same NLP.
+"""Real-time iteration (controllers/optimal/rti.py) against the converged solves of the same NLP.
 
 The truth is the NLP solved to tolerance (fatrop, tol 1e-10, itself checked against cold IPOPT
 in tests/test_mpc.py) and, for the QP, a direct sparse solve of its KKT system (scipy), which
@@ -13,8 +13,8 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
 from graspsim.controllers import make
-from graspsim.controllers.rti import RTISolver, rti_solver
-from graspsim.controllers.transcription import TranscriptionOptions, problem
+from graspsim.controllers.optimal.rti import RTISolver, rti_solver
+from graspsim.controllers.optimal.transcription import TranscriptionOptions, problem
 from graspsim.errors import ConfigError, SolverError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
@@ -75,7 +75,7 @@ def test_qp_step_equals_the_kkt_solve(setup, qp_solver, condense):
 
 @pytest.mark.parametrize("input_limit", [None, 20.0])
 def test_condensed_step_equals_the_uncondensed_one(setup, input_limit):
-    """The collocation states eliminated per interval (controllers/condensing.py), the QP solved by
+    """The collocation states eliminated per interval (controllers/optimal/condensing.py), the QP solved by
     HPIPM or by the Riccati recursion: the same step and multipliers as HPIPM on the QP as it stands.
 
     Condensing is an exact elimination, so the steps differ by the QP solvers' tolerances only.
@@ -88,7 +88,9 @@ def test_condensed_step_equals_the_uncondensed_one(setup, input_limit):
     """
     atol_x, rtol_lam = (1e-7, 1e-6) if input_limit is None else (5e-5, 1e-5)
     pr, ref, x0, start, _ = setup
-    full = RTISolver(pr, qp_solver="hpipm", condense=False).solve(x0, ref, t0=0.31, start=start, input_limit=input_limit)
+    full = RTISolver(pr, qp_solver="hpipm", condense=False).solve(
+        x0, ref, t0=0.31, start=start, input_limit=input_limit
+    )
     assert full.stats["qp"] == "hpipm_full"
     for qp_solver, used in (("hpipm", "hpipm"), ("riccati", "riccati" if input_limit is None else "hpipm")):
         sol = rti_solver(pr, qp_solver=qp_solver).solve(x0, ref, t0=0.31, start=start, input_limit=input_limit)
@@ -105,7 +107,7 @@ def test_condensed_step_equals_the_uncondensed_one(setup, input_limit):
 def test_small_pivot_falls_back_to_the_uncondensed_qp(setup, monkeypatch):
     """A collocation matrix whose LU pivot is below PIVOT_MIN is not condensed: that step solves
     the full QP (forced here by raising the threshold; measured pivots are O(1)), the same step."""
-    from graspsim.controllers import rti as rti_module
+    from graspsim.controllers.optimal import rti as rti_module
 
     pr, ref, x0, start, _ = setup
     rti = rti_solver(pr)
@@ -295,7 +297,7 @@ def test_rti_failure_raises_solver_error():
 @pytest.mark.parametrize("noise", CONDITIONS)
 def test_rti_cost_is_the_converged_cost_paper(noise, applied_horizon):
     """Paper preset (20 s at 0.1 ms, ODE, seed 0): RTI's J within 1 % of the converged MPC's,
-    re-planning every 10 ms and every 1 ms (issue 11 §2). Measured: ~1e-6 relative."""
+    re-planning every 10 ms and every 1 ms. Measured: ~1e-6 relative."""
     sc = Scenario().with_noise(*noise, seed=0)
     conv = run(make("mpc", applied_horizon=applied_horizon), sc)
     rti = run(make("mpc", applied_horizon=applied_horizon, mode="rti"), sc)

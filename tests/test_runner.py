@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 
 from graspsim.controllers import available, make
-from graspsim.controllers.base import CompiledLaw, Controller
-from graspsim.controllers.lawparams import TableParams
-from graspsim.controllers import laws
+from graspsim.controllers.core import laws
+from graspsim.controllers.core.base import CompiledLaw, Controller
+from graspsim.controllers.core.lawparams import TableParams
 from graspsim.errors import SimulationDiverged
 from graspsim.presets import Conventions, Scenario
 from graspsim.runner import run
-
 
 CONTROLLERS = ("feedforward", "fldb", "fldb-adaptive", "mpc", "mpc-adaptive", "mpc-robust", "mpc-robust-adaptive",
                "mpc_fast", "mpc_rti", "olopt", "pid")
@@ -92,7 +91,9 @@ def test_applied_control_convention_counts_the_input_noise(paper):
     # Applied force = command + noise: the control term gains rho * (2.5 N)^2 * 20 s
     sc = paper.with_noise(5.0, 0.0, seed=6)
     applied = run(make("feedforward"), sc)
-    commanded = run(make("feedforward"), Scenario(conventions=Conventions(cost_control="commanded"), noise=sc.noise, seed=6))
+    commanded = run(
+        make("feedforward"), Scenario(conventions=Conventions(cost_control="commanded"), noise=sc.noise, seed=6)
+    )
     rho = paper.weights.rho(paper.tissue)
     extra = applied.cost.control - commanded.cost.control
     assert extra == pytest.approx(rho * 2.5**2 * 20.0, rel=0.015)

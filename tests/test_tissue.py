@@ -19,7 +19,9 @@ def test_numpy_and_casadi_dynamics_agree_on_random_states():
 def test_steady_position_inverts_steady_input():
     t = TissueParams()
     u = np.linspace(0, 50, 11)
-    np.testing.assert_allclose(tissue.steady_input(tissue.steady_position(u, t.alpha, t.beta), t.alpha, t.beta), u, atol=1e-12)
+    np.testing.assert_allclose(
+        tissue.steady_input(tissue.steady_position(u, t.alpha, t.beta), t.alpha, t.beta), u, atol=1e-12
+    )
     # half the peak force is held at ln(2)/15 = 46.21 mm (Sec. II-B, Fig. 2)
     assert tissue.steady_position(25.0, t.alpha, t.beta) * 1e3 == pytest.approx(46.21, abs=5e-3)
 

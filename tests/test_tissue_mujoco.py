@@ -1,4 +1,4 @@
-"""Feasibility of issue 9, section 2: a tissue's internal states integrated by MuJoCo's own RK4.
+"""A tissue's internal states integrated by MuJoCo's own RK4.
 
 The jaw is the grasper of ``mjcf/grasper.xml`` (slide joint, 2 kg, damping 0.5, RK4, no
 gravity), written inline. The tissue's internal states z_1..z_n ride as the activation of

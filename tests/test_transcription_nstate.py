@@ -1,4 +1,4 @@
-"""The n-state collocation (issue 9 Sec. 2): any tissue model, its values as NLP parameters.
+"""The n-state collocation: any tissue model, its values as NLP parameters.
 
 Truths used here, none of them the transcription itself:
 
@@ -21,8 +21,8 @@ import pytest
 
 from graspsim import tissues
 from graspsim.controllers import make
-from graspsim.controllers.rti import rti_solver
-from graspsim.controllers.transcription import CollocationProblem, TranscriptionOptions, problem
+from graspsim.controllers.optimal.rti import rti_solver
+from graspsim.controllers.optimal.transcription import CollocationProblem, TranscriptionOptions, problem
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
@@ -118,7 +118,8 @@ def test_open_loop_never_loses_to_the_feedforward_on_every_model(name):
     The feedforward (Eq. 1 with the model's force along the reference, z_r its internal states
     from rest) tracks the reference and is delta = 0 of OLOPT's NLP (its plan ends at rest on the
     jaw's state; the tissue's internal states are free at t_f): a feasible plan, so the optimum
-    costs no more. No tolerance. (Measured: J_olopt / J_ff = 0.985 exponential, 0.913 kelvin-voigt, 0.717 hunt-crossley, 0.838 qlv.)
+    costs no more. No tolerance. (Measured: J_olopt / J_ff = 0.985 exponential, 0.913 kelvin-voigt,
+    0.717 hunt-crossley, 0.838 qlv.)
     """
     sc = _scenario(MODELS[name])
     J_ff = run(make("feedforward"), sc).cost.total
@@ -197,7 +198,7 @@ def test_mpc_on_a_qlv_belief_plain_and_compiled_paths_equal():
 
 
 def test_rti_on_the_n_state_problem():
-    """The RTI (controllers/rti.py, unchanged but for the state size) on the 4-state qlv NLP, as
+    """The RTI (controllers/optimal/rti.py, unchanged but for the state size) on the 4-state qlv NLP, as
     ``tests/test_rti.py`` checks it on the exponential's: the converged point is a fixed point of
     its QP step (measured 3e-11 N; allowed 1e-7 N), and one Gauss-Newton step from the plan
     shifted by one interval, with an estimate error in x and z, lands near the next optimum

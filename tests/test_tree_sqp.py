@@ -1,4 +1,4 @@
-"""mpc-robust's Newton SQP on the scenario tree (issue 10 Sec. 6).
+"""mpc-robust's Newton SQP on the scenario tree.
 
 Truths we did not write: the tree QP's KKT system solved densely by numpy (for the Riccati
 recursion), and IPOPT on the same stacked NLP (for the converged plans).
@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graspsim.controllers import make, tree_sqp
+from graspsim.controllers import make
+from graspsim.controllers.mpc import tree_sqp
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run

@@ -1,31 +1,45 @@
-"""``graspsim crosscheck``: the analytic ODE against MuJoCo, largest deviation per signal."""
+"""``graspsim crosscheck``: the analytic ODE against MuJoCo, largest deviation per signal.
+
+Each controller runs the same scenario, noise and seed on both backends; the largest deviation
+of position, velocity and applied force, and the relative difference of J, are printed beside
+the bounds. Exit 1 if a controller exceeds them. The noise defaults to 5 % on input and output.
+"""
 
 from __future__ import annotations
 
 import json
 
-from graspsim.commands.common import add_noise_options, add_scenario_options, scenario_from_args
+from graspsim.commands.helptext import description, example
+from graspsim.commands.scenario_options import (
+    add_noise_options,
+    add_scenario_options,
+    scenario_from_args,
+)
+
+EXAMPLE = 'graspsim crosscheck --controllers "pid,fldb,mpc@applied_horizon=0.1" --input-noise 1 --output-noise 1'
 
 
 def add_parser(sub):
-    p = sub.add_parser("crosscheck", help="run controllers on both backends and print the largest deviations")
-    p.add_argument("--controllers", nargs="+",
-                   help="controllers to check (default: every registered one); variants as in map: mpc@applied_horizon=0.1")
-    add_noise_options(p)
+    p = sub.add_parser("crosscheck", help="run controllers on both backends and print the largest deviations",
+                       description=description(__doc__), epilog=example(EXAMPLE))
+    p.add_argument("--controllers", metavar="SPECS",
+                   help="comma-separated controller specs to check (default: every registered one), as in map: "
+                        "pid,mpc@applied_horizon=0.1")
+    add_noise_options(p, default=5.0)
     add_scenario_options(p)
     p.add_argument("--tissue-callback", default="native", help="mujoco tissue force: native | python")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(input_noise=5.0, output_noise=5.0)
     return p
 
 
 def main(args) -> int:
     from dataclasses import replace
 
-    from graspsim.commands.common import controller_tables
+    from graspsim.commands.config_file import controller_tables
     from graspsim.controllers import available
     from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
-    from graspsim.experiments.sweep import check_controllers, parse_controllers
+    from graspsim.experiments.grammar import parse_controllers
+    from graspsim.experiments.specs import check_controllers
 
     specs = parse_controllers(args.controllers, available(), base=controller_tables(args))
     scenario = scenario_from_args(args)
@@ -45,6 +59,7 @@ def main(args) -> int:
               f"tissue {scenario.plant_record.model}")
         print(f"{'controller':<12} {'max|dx1| m':>12} {'max|dx2| m/s':>13} {'max|du| N':>11} {'rel dJ':>10}  ok")
         for r in rows:
-            print(f"{r.controller:<12} {r.position:12.3e} {r.velocity:13.3e} {r.applied_force:11.3e} {r.cost_rel:10.2e}  {'yes' if r.ok else 'NO'}")
+            print(f"{r.controller:<12} {r.position:12.3e} {r.velocity:13.3e} {r.applied_force:11.3e} "
+                  f"{r.cost_rel:10.2e}  {'yes' if r.ok else 'NO'}")
         print(f"bounds: {POSITION_TOLERANCE:g} m, {VELOCITY_TOLERANCE:g} m/s")
     return 0 if all(r.ok for r in rows) else 1

@@ -1,7 +1,10 @@
 """``graspsim map``: Fig. 6 done properly -- N seeds per cell, win probabilities, a paired test.
 
-Also home of the options every sweep command shares (:func:`add_sweep_options`,
-:func:`executor_from_args`, :func:`open_sweep`).
+Every cell of the (input noise, output noise) plane runs every controller on the same seeds;
+per cell the winner by mean J and whether it is significant (Wilcoxon signed-rank test against
+the runner-up, alpha 0.05), under both cost conventions. Writes ``results.csv``,
+``results.json`` and ``fig6_map_*.png`` into ``--out``, which holds the result store: the same
+command resumes.
 """
 
 from __future__ import annotations
@@ -9,88 +12,31 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from graspsim.commands.common import add_scenario_options, atomic_dir, check_output_dir, positive_int, write_json
+from graspsim.commands.argtypes import values
+from graspsim.commands.helptext import description, example
+from graspsim.commands.outputs import atomic_dir, write_json
+from graspsim.commands.scenario_options import add_scenario_options
+from graspsim.commands.sweeping import (
+    add_sweep_options,
+    check_backend,
+    check_size,
+    controllers_from_args,
+    run_sweep,
+    seed_range,
+)
+from graspsim.experiments.grammar import NOISE_LEVELS
 
-DEFAULT_CONTROLLERS = ("pid", "fldb", "olopt", "mpc")
-
-
-def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
-    """--controllers, --seeds, --backend, --out, --workers, --scheduler, --seeds-per-task, --no-progress."""
-    p.add_argument("--controllers", help="comma-separated controllers (default: " + ",".join(DEFAULT_CONTROLLERS)
-                   + "); a variant takes options after @: mpc@applied_horizon=0.01@prediction_horizon=2, "
-                   "named by @label=NAME (default: the text as written)")
-    p.add_argument("--seeds", type=positive_int, default=default_seeds,
-                   help=f"noise seeds 0..N-1 per controller and condition (default {default_seeds})")
-    p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
-    p.add_argument("--out", type=Path, default=Path(default_out),
-                   help=f"output folder; holds the result store, so the same command resumes (default {default_out})")
-    p.add_argument("--workers", type=positive_int, help="local worker processes (default: os.cpu_count())")
-    p.add_argument("--scheduler", help="run on a dask.distributed scheduler at this address (tcp://HOST:PORT)")
-    p.add_argument("--seeds-per-task", type=positive_int,
-                   help="seeds per task (default: sized to about 3 s of work per task)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-
-
-def controllers_from_args(args, default=DEFAULT_CONTROLLERS, scenario=None):
-    """The controller specs of ``--controllers`` (comma-separated specs), or ``default``.
-
-    The ``[controller.NAME]`` tables of ``--config`` apply to every spec of that name; with
-    ``scenario`` each spec is also checked against it (:func:`check_controllers`), before any run.
-    """
-    from graspsim.commands.common import controller_tables
-    from graspsim.experiments.sweep import check_controllers, parse_controllers
-
-    specs = parse_controllers(args.controllers if args.controllers is not None else list(default), default,
-                              base=controller_tables(args))
-    if scenario is not None:
-        check_controllers(specs, "--controllers", scenario)
-    return specs
-
-
-def check_backend(name: str) -> str:
-    from graspsim.errors import ConfigError
-    from graspsim.plants import BACKENDS
-
-    if name not in BACKENDS:
-        raise ConfigError("--backend", name, "allowed: one of " + ", ".join(BACKENDS))
-    return name
-
-
-def executor_from_args(args):
-    from graspsim.experiments.sweep import make_executor
-
-    return make_executor(workers=args.workers, scheduler=args.scheduler)
-
-
-def open_sweep(args, config: dict):
-    """Check ``--out`` and open its store for ``config`` (refused if it holds another)."""
-    from graspsim.experiments.outputs import open_store
-
-    check_output_dir(args.out)
-    return open_store(args.out, config)
-
-
-def run_sweep(args, plans, config: dict, description: str):
-    """Open ``--out``'s store for ``config``, run ``plans`` there, return (report, [table per plan])."""
-    from graspsim.experiments.sweep import execute, table
-
-    plans = list(plans)
-    store = open_sweep(args, config)
-    executor = executor_from_args(args)
-    try:
-        report = execute(plans, store, executor, progress=not args.no_progress, description=description)
-        return report, [table(p, store) for p in plans]
-    finally:
-        executor.close()
-        store.close()
+EXAMPLE = "graspsim map --input-noise 0:10:6 --output-noise 0,5,10 --controllers pid,fldb,mpc --seeds 10 --out out/map"
 
 
 def add_parser(sub):
-    p = sub.add_parser("map", help="best controller over the (input, output) noise plane, with statistics (Fig. 6)")
-    p.add_argument("--input-noise", dest="input_levels", default="0:10:11",
-                   help="input noise levels in %% of the peak force: START:STOP:COUNT or a,b,c (default 0:10:11)")
-    p.add_argument("--output-noise", dest="output_levels", default="0:10:11",
-                   help="output noise levels in %% of the max position (default 0:10:11)")
+    p = sub.add_parser("map", help="best controller over the (input, output) noise plane, with statistics (Fig. 6)",
+                       description=description(__doc__), epilog=example(EXAMPLE))
+    p.add_argument("--input-noise", dest="input_levels", type=values(NOISE_LEVELS), default="0:10:11",
+                   metavar="LEVELS", help="input noise levels in %% of the peak force: a,b,c or START:STOP:COUNT "
+                                          "(default 0:10:11)")
+    p.add_argument("--output-noise", dest="output_levels", type=values(NOISE_LEVELS), default="0:10:11",
+                   metavar="LEVELS", help="output noise levels in %% of the max position (default 0:10:11)")
     add_sweep_options(p, default_out="out/map", default_seeds=10)
     add_scenario_options(p)
     return p
@@ -101,21 +47,21 @@ def map_config(plan) -> dict:
 
 
 def main(args) -> int:
-    from graspsim.commands.common import scenario_from_args
+    from graspsim.commands.scenario_options import scenario_from_args
     from graspsim.experiments import noisemap, stats
     from graspsim.experiments.outputs import versions
+    from graspsim.experiments.plan import SweepPlan
     from graspsim.experiments.store import write_csv
-    from graspsim.experiments.sweep import SweepPlan
 
-    inputs = noisemap.parse_levels(args.input_levels, "--input-noise")
-    outputs = noisemap.parse_levels(args.output_levels, "--output-noise")
+    inputs, outputs = args.input_levels, args.output_levels
     scenario = scenario_from_args(args)
     specs = controllers_from_args(args, scenario=scenario)
+    check_size(len(inputs) * len(outputs) * len(specs) * args.seeds, args)
     plan = SweepPlan(
         controllers=specs,
         scenario=scenario,
         cells=noisemap.cells_of(inputs, outputs),
-        seeds=tuple(range(args.seeds)),
+        seeds=seed_range(args),
         backend=check_backend(args.backend),
         seeds_per_task=args.seeds_per_task,
     )

@@ -1,4 +1,9 @@
-"""``graspsim mpc-study``: MPC's J against t_p and t_a under noise, solve time as the price (Sec. V-E)."""
+"""``graspsim mpc-study``: MPC's J against t_p and t_a under noise, solve time as the price (Sec. V-E).
+
+Every pair of a prediction horizon t_p and an applied horizon t_a <= t_p is one MPC variant;
+each runs under the chosen noise conditions on the same seeds, beside a reference controller.
+Writes ``results.csv``, ``results.json`` and ``mpc_study_*.png`` into ``--out``.
+"""
 
 from __future__ import annotations
 
@@ -6,15 +11,32 @@ import sys
 import time
 from pathlib import Path
 
-from graspsim.commands.common import add_scenario_options, add_set_option, atomic_dir, positive_int, write_json
-from graspsim.commands.map import add_sweep_options, check_backend, run_sweep
+from graspsim.commands.argtypes import positive_int, values
+from graspsim.commands.controller_options import add_set_option
+from graspsim.commands.helptext import description, example
+from graspsim.commands.outputs import atomic_dir, write_json
+from graspsim.commands.scenario_options import add_scenario_options
+from graspsim.commands.sweeping import (
+    add_sweep_options,
+    check_backend,
+    check_size,
+    run_sweep,
+    seed_range,
+)
+from graspsim.experiments.grammar import TIMES
+
+EXAMPLE = ("graspsim mpc-study --prediction-horizons 0.5,1,2 --applied-horizons 0.1:0.5:2 "
+           "--conditions none,both --seeds 3 --out out/mpc_study")
 
 
 def add_parser(sub):
     p = sub.add_parser("mpc-study", aliases=["mpc_study"],
-                       help="MPC cost against prediction and applied horizons, with solve times (Sec. V-E)")
-    p.add_argument("--prediction-horizons", default="0.5,1,2", help="t_p values in s (default 0.5,1,2)")
-    p.add_argument("--applied-horizons", default="0.1,0.5,1", help="t_a values in s, each <= t_p (default 0.1,0.5,1)")
+                       help="MPC cost against prediction and applied horizons, with solve times (Sec. V-E)",
+                       description=description(__doc__), epilog=example(EXAMPLE))
+    p.add_argument("--prediction-horizons", type=values(TIMES), default="0.5,1,2", metavar="TIMES",
+                   help="t_p values in s: a,b,c or START:STOP:COUNT (default 0.5,1,2)")
+    p.add_argument("--applied-horizons", type=values(TIMES), default="0.1,0.5,1", metavar="TIMES",
+                   help="t_a values in s, each <= t_p, as --prediction-horizons (default 0.1,0.5,1)")
     p.add_argument("--conditions", default="none,input,both",
                    help="noise conditions: none, input, output, both (5 %%, as in Sec. V; default none,input,both)")
     p.add_argument("--reference", default="olopt",
@@ -28,34 +50,24 @@ def add_parser(sub):
     return p
 
 
-def _floats(text: str, field: str) -> tuple[float, ...]:
-    from graspsim.errors import ConfigError
-
-    try:
-        vals = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise ConfigError(field, text, "allowed: a comma-separated list of times in s") from None
-    if not vals or any(not (v > 0) for v in vals):
-        raise ConfigError(field, text, "allowed: times in s, each > 0")
-    return vals
-
-
 def main(args) -> int:
-    from graspsim.commands.common import scenario_from_args
+    from graspsim.commands.config_file import controller_tables
+    from graspsim.commands.controller_options import print_options, set_options
+    from graspsim.commands.scenario_options import scenario_from_args
+    from graspsim.controllers.core.options import parse
     from graspsim.errors import ConfigError
     from graspsim.experiments import mpc_study, reproduce
+    from graspsim.experiments.grammar import parse_spec
     from graspsim.experiments.outputs import versions
+    from graspsim.experiments.plan import SweepPlan
+    from graspsim.experiments.specs import check_controllers
     from graspsim.experiments.store import write_csv
-    from graspsim.commands.common import controller_tables, print_options, set_options
-    from graspsim.controllers.options import parse
-    from graspsim.experiments.sweep import SweepPlan, check_controllers, parse_spec
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
     if args.controllers is not None:
         raise ConfigError("--controllers", args.controllers, "allowed: not with mpc-study (it sweeps MPC's horizons)")
-    tps = _floats(args.prediction_horizons, "--prediction-horizons")
-    tas = _floats(args.applied_horizons, "--applied-horizons")
+    tps, tas = args.prediction_horizons, args.applied_horizons
     conds = [c.strip() for c in args.conditions.split(",") if c.strip()]
     for c in conds:
         if c not in reproduce.CONDITIONS:
@@ -72,14 +84,16 @@ def main(args) -> int:
     reference = parse_spec(args.reference, base=tables, field="--reference") if args.reference else None
     specs, pairs = mpc_study.specs(tps, tas, reference=reference, options=mpc_options)
     if not pairs:
-        raise ConfigError("--applied-horizons", args.applied_horizons, "allowed: at least one t_a <= some t_p")
+        raise ConfigError("--applied-horizons", ",".join(f"{t:g}" for t in tas),
+                          "allowed: at least one t_a <= some t_p")
+    check_size(len(specs) * len(conds) * args.seeds, args)
     scenario = scenario_from_args(args)
     for s in specs:  # options checked by MPC itself (e.g. t_a a multiple of its control interval)
         check_controllers([s], "--set" if s.name == "mpc" else "--reference", scenario)
     reference = reference.label if reference else None
     cells = {c: reproduce.CONDITIONS[c] for c in conds}
     plan = SweepPlan(controllers=tuple(specs), scenario=scenario, cells=tuple(cells.values()),
-                     seeds=tuple(range(args.seeds)), backend=check_backend(args.backend),
+                     seeds=seed_range(args), backend=check_backend(args.backend),
                      seeds_per_task=args.seeds_per_task)
     config = {"command": "mpc-study", **plan.config()}
     report, (rows,) = run_sweep(args, [plan], config, "mpc-study")

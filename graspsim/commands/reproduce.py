@@ -13,23 +13,33 @@ import sys
 import time
 from pathlib import Path
 
-from graspsim.commands.common import add_scenario_options, atomic_dir, natural, positive_int, write_json
-from graspsim.commands.map import (
+from graspsim.commands.argtypes import natural, positive_int, values
+from graspsim.commands.helptext import description, example
+from graspsim.commands.map import summarize_map, write_map_figures
+from graspsim.commands.outputs import atomic_dir, write_json
+from graspsim.commands.scenario_options import add_scenario_options
+from graspsim.commands.sweeping import (
     DEFAULT_CONTROLLERS,
     add_sweep_options,
     check_backend,
+    check_size,
     controllers_from_args,
     run_sweep,
-    summarize_map,
-    write_map_figures,
+    seed_range,
 )
+from graspsim.experiments.grammar import NOISE_LEVELS
+
+EXAMPLE = "graspsim reproduce --seeds 10 --map-input-noise 0:10:3 --map-output-noise 0:10:3 --out out/reproduce"
 
 
 def add_parser(sub):
-    p = sub.add_parser("reproduce", help="the paper's table and Figs. 2-6 (Sec. V), beside its numbers")
+    p = sub.add_parser("reproduce", help="the paper's table and Figs. 2-6 (Sec. V), beside its numbers",
+                       description=description(__doc__), epilog=example(EXAMPLE))
     add_sweep_options(p, default_out="out/reproduce", default_seeds=10)
-    p.add_argument("--map-input-noise", default="0:10:3", help="input noise levels of the Fig. 6 map (default 0:10:3)")
-    p.add_argument("--map-output-noise", default="0:10:3", help="output noise levels of the map (default 0:10:3)")
+    p.add_argument("--map-input-noise", type=values(NOISE_LEVELS), default="0:10:3", metavar="LEVELS",
+                   help="input noise levels of the Fig. 6 map: a,b,c or START:STOP:COUNT (default 0:10:3)")
+    p.add_argument("--map-output-noise", type=values(NOISE_LEVELS), default="0:10:3", metavar="LEVELS",
+                   help="output noise levels of the map (default 0:10:3)")
     p.add_argument("--map-seeds", type=natural, default=6, help="seeds per map cell; 0 skips the map (default 6)")
     p.add_argument("--trace-seed", type=natural, default=0, help="seed re-run for the trajectories of Figs. 3-5")
     p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd) of the trajectory runs")
@@ -40,11 +50,11 @@ def add_parser(sub):
 
 
 def main(args) -> int:
-    from graspsim.commands.common import scenario_from_args
+    from graspsim.commands.scenario_options import scenario_from_args
     from graspsim.experiments import noisemap, reproduce, stats
     from graspsim.experiments.outputs import versions
+    from graspsim.experiments.plan import SweepPlan
     from graspsim.experiments.store import write_csv
-    from graspsim.experiments.sweep import SweepPlan
     from graspsim.viz import figures
 
     t_start = time.perf_counter()
@@ -55,12 +65,13 @@ def main(args) -> int:
         from graspsim.errors import ConfigError
 
         raise ConfigError("--rerun", str(args.rerun), "allowed: a file name ending in .rrd")
+    inputs, outputs = args.map_input_noise, args.map_output_noise
+    check_size(len(specs) * (len(reproduce.CONDITIONS) * args.seeds
+                             + len(inputs) * len(outputs) * args.map_seeds), args)
     plan = SweepPlan(controllers=specs, scenario=scenario, cells=tuple(reproduce.CONDITIONS.values()),
-                     seeds=tuple(range(args.seeds)), backend=backend, seeds_per_task=args.seeds_per_task)
+                     seeds=seed_range(args), backend=backend, seeds_per_task=args.seeds_per_task)
     map_plan = None
     if args.map_seeds > 0:
-        inputs = noisemap.parse_levels(args.map_input_noise, "--map-input-noise")
-        outputs = noisemap.parse_levels(args.map_output_noise, "--map-output-noise")
         map_plan = SweepPlan(controllers=specs, scenario=scenario, cells=noisemap.cells_of(inputs, outputs),
                              seeds=tuple(range(args.map_seeds)), backend=backend,
                              seeds_per_task=args.seeds_per_task)

@@ -1,4 +1,10 @@
-"""``graspsim run``: one closed-loop run; prints J, optionally writes the trajectory."""
+"""``graspsim run``: one closed-loop run; prints J, optionally writes the trajectory.
+
+One controller (a spec: ``NAME@KEY=VALUE...``) on one backend, at one input and one output
+noise level and one seed. Prints J of Eq. 4 under both cost conventions (``--json``: one
+object); ``--out`` writes ``trajectory.csv`` and ``config.json`` into a folder, ``--rerun`` a
+recording.
+"""
 
 from __future__ import annotations
 
@@ -7,23 +13,23 @@ from pathlib import Path
 
 import numpy as np
 
-from graspsim.commands.common import (
+from graspsim.commands.argtypes import positive_int
+from graspsim.commands.config_file import controller_tables
+from graspsim.commands.controller_options import add_set_option, print_options, set_options
+from graspsim.commands.helptext import description, example
+from graspsim.commands.outputs import atomic_dir, check_output_dir, write_json
+from graspsim.commands.scenario_options import (
     add_noise_options,
-    positive_int,
     add_scenario_options,
-    add_set_option,
-    atomic_dir,
-    check_output_dir,
-    controller_tables,
-    print_options,
     scenario_from_args,
-    set_options,
-    write_json,
 )
+
+EXAMPLE = "graspsim run --controller mpc@applied_horizon=0.01 --input-noise 5 --output-noise 5 --seed 3 --json"
 
 
 def add_parser(sub):
-    p = sub.add_parser("run", help="run one controller on one backend and print J (Eq. 4)")
+    p = sub.add_parser("run", help="run one controller on one backend and print J (Eq. 4)",
+                       description=description(__doc__), epilog=example(EXAMPLE))
     p.add_argument("--controller", default="feedforward",
                    help="controller name (see --list), optionally with options: mpc@applied_horizon=0.01")
     add_set_option(p)
@@ -82,14 +88,16 @@ def summary(rollout, scenario, spec) -> dict:
 def write_trajectory(path: Path, r) -> None:
     """trajectory.csv: t, x1, x2, x1_ref, x2_ref, y, u_cmd, u_applied (one row per sample, SI units)."""
     n = r.u_cmd.shape[0]
-    cols = np.column_stack([r.t[:n], r.x[:n, 0], r.x[:n, 1], r.x_ref[:n, 0], r.x_ref[:n, 1], r.y[:, 0], r.u_cmd, r.u_applied])
+    cols = np.column_stack([r.t[:n], r.x[:n, 0], r.x[:n, 1], r.x_ref[:n, 0], r.x_ref[:n, 1], r.y[:, 0],
+                            r.u_cmd, r.u_applied])
     np.savetxt(path, cols, delimiter=",", header="t,x1,x2,x1_ref,x2_ref,y,u_cmd,u_applied", comments="", fmt="%.17g")
 
 
 def main(args) -> int:
     from graspsim.controllers import available
     from graspsim.errors import ConfigError
-    from graspsim.experiments.sweep import check_controllers, parse_spec
+    from graspsim.experiments.grammar import parse_spec
+    from graspsim.experiments.specs import check_controllers
     from graspsim.plants import BACKENDS
     from graspsim.runner import run
 
@@ -113,7 +121,8 @@ def main(args) -> int:
     spec = parse_spec(args.controller, base=controller_tables(args), extra=set_options(args), field="--controller")
     check_controllers([spec], "--controller", scenario)
     controller = spec.make()
-    rollout = run(controller, scenario, backend=args.backend, fast=False if args.plain else None, plant_options=run_options(args))
+    rollout = run(controller, scenario, backend=args.backend, fast=False if args.plain else None,
+                  plant_options=run_options(args))
     record = summary(rollout, scenario, spec)
     if args.out is not None:
         with atomic_dir(args.out) as tmp:

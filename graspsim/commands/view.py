@@ -11,9 +11,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from graspsim.commands.helptext import description, example
+
+EXAMPLE = "graspsim view out/reproduce/recording.rrd --dry-run"
+
 
 def add_parser(sub):
-    p = sub.add_parser("view", help="open a rerun recording (.rrd) in the rerun viewer, in graspsim's layout")
+    p = sub.add_parser("view", help="open a rerun recording (.rrd) in the rerun viewer, in graspsim's layout",
+                       description=description(__doc__), epilog=example(EXAMPLE))
     p.add_argument("file", type=Path, help="the .rrd file (written by --rerun)")
     p.add_argument("--print-command", action="store_true", help="print the viewer command instead of running it")
     p.add_argument("--dry-run", action="store_true",

@@ -1,16 +1,16 @@
-"""The identification study (issue 10 Sec. 2): how fast fldb-adaptive's estimator learns the tissue.
+"""The identification study: how fast fldb-adaptive's estimator learns the tissue.
 
 For each output/input noise level (the same percentage on both, by default 0, 1 and 5 %) and
 seed, one closed-loop run of ``fldb-adaptive`` on the paper's 20-s grasp, the model wrong
 (``--model-alpha``...), then the estimator replayed over the run
-(:func:`graspsim.controllers.identification.replay`) for its estimate and covariance at every
+(:func:`graspsim.controllers.estimation.identification.replay`) for its estimate and covariance at every
 sample. Reported per run:
 
 * the convergence time: the first time after which alpha and beta both stay within
   ``tolerance`` (5 %) of the truth until the end (None: never);
 * whether the truth stays inside the estimator's +-2 sigma band (the fraction of samples);
 * the final estimates with their sigma, and J;
-* with a probe (:class:`~graspsim.controllers.identification.ProbeSettings`), the same run
+* with a probe (:class:`~graspsim.controllers.estimation.identification.ProbeSettings`), the same run
   without it: the probe's cost in J, J_probe - J_no_probe, on the same noise.
 
 Figures (:func:`figure`): the estimates of one seed per noise level with their +-2 sigma bands,
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import make
-from graspsim.controllers.identification import ProbeSettings, replay
+from graspsim.controllers.estimation.identification import ProbeSettings, replay
 from graspsim.presets import Scenario
 from graspsim.runner import run
 
@@ -104,7 +104,8 @@ def study(scenario: Scenario, *, estimator: str = "ekf", noise_levels: Sequence[
             "mean_J": float(np.mean([r["J"] for r in runs])),
             **({"mean_probe_cost_J": float(np.mean([r["probe_cost_J"] for r in runs]))} if probed else {}),
         })
-    config = {"scenario": scenario.as_dict(), "estimator": estimator, "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
+    config = {"scenario": scenario.as_dict(), "estimator": estimator,
+              "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
               "probe": asdict(probe), "noise_levels": list(noise_levels), "seeds": list(seeds),
               "tolerance": tolerance, "backend": backend}
     return {"config": config, "levels": levels, "series": series}
@@ -166,7 +167,8 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
              "noise %  seeds converged  t_conv median / max [s]   2σ coverage a/b   mean J      probe ΔJ"]
     for lvl in result["levels"]:
         cov = np.mean([[r["covered_2sigma"]["alpha"], r["covered_2sigma"]["beta"]] for r in lvl["runs"]], axis=0)
-        med = "never" if lvl["median_convergence_s"] is None else f"{lvl['median_convergence_s']:.3f} / {lvl['max_convergence_s']:.3f}"
+        med = ("never" if lvl["median_convergence_s"] is None
+               else f"{lvl['median_convergence_s']:.3f} / {lvl['max_convergence_s']:.3f}")
         pc = f"{lvl['mean_probe_cost_J']:.3e}" if "mean_probe_cost_J" in lvl else "-"
         lines.append(f"{lvl['noise_pct']:7g}  {lvl['converged']:>2d}/{len(lvl['runs']):<2d}          {med:<24s}  "
                      f"{cov[0]:.2f} / {cov[1]:.2f}       {lvl['mean_J']:.3e}  {pc}")

@@ -1,4 +1,4 @@
-"""The robustness map (issue 9, Sec. 4): the best controller over the error of its tissue model.
+"""The robustness map: the best controller over the error of its tissue model.
 
 The controllers model the tissue with one exponential law, the *belief*
 (default: the paper's liver, m = 2 kg, d = 0.5 kg/s, alpha = 25 N, beta = 15 1/m).
@@ -6,7 +6,7 @@ Each cell of the map is a *truth*: the plant's tissue is the belief with
 
     alpha_true = s_alpha * alpha_model,   beta_true = s_beta * beta_model,
 
-the scales log-spaced on each axis (``--alpha-scale 0.33:3:9``). Mass and damping
+the scales log-spaced on each axis (``--alpha-scale 0.33:3:9``, :mod:`graspsim.experiments.grammar`). Mass and damping
 are the plant's (not scaled). The task belongs to the truth (:mod:`graspsim.presets`):
 the hold at half the peak force is a position on the true tissue, so x_r, u_r of
 the evaluated J, Eq. 25's rho and the noise scales change from cell to cell; the
@@ -67,52 +67,6 @@ FORMS = {"alpha_beta": AXES, "qlv": QLV_AXES}
 """The two forms of the map and their axes."""
 
 
-def _parse_grid(text: str, field: str, *, spacing: str, valid, allowed: str, what: str) -> tuple[float, ...]:
-    """``LO:HI:N`` (inclusive, ``spacing`` "log" or "linear"), ``a,b,c`` or one number; each value must
-    pass ``valid`` (an array predicate), the values distinct; else ConfigError naming ``field``."""
-    text = str(text).strip()
-    try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo or n < 1 or (n == 1 and lo != hi):
-                raise ValueError
-            if n == 1:
-                values = np.array([lo])
-            elif spacing == "log":
-                if lo <= 0:
-                    raise ValueError
-                values = np.geomspace(lo, hi, n)
-            else:
-                values = np.linspace(lo, hi, n)
-        else:
-            values = np.array([float(p) for p in text.split(",") if p.strip()])
-    except ValueError:
-        raise ConfigError(field, text, allowed) from None
-    if values.size == 0 or not np.all(np.isfinite(values)) or not np.all(valid(values)):
-        raise ConfigError(field, text, allowed)
-    out = tuple(dict.fromkeys(float(f"{v:.9g}") for v in values))
-    if len(out) != values.size:
-        raise ConfigError(field, text, f"allowed: distinct {what}")
-    return out
-
-
-def parse_scales(text: str, field: str) -> tuple[float, ...]:
-    """Scales (true over model, > 0): ``LO:HI:N`` log-spaced inclusive (0.33:3:9), ``a,b,c`` or one number."""
-    return _parse_grid(text, field, spacing="log", valid=lambda v: v > 0, what="scales",
-                       allowed="allowed: LO:HI:N with 0 < LO <= HI and N >= 1 (log-spaced, e.g. 0.33:3:9), "
-                               "a comma list, or one number > 0")
-
-
-def parse_fractions(text: str, field: str) -> tuple[float, ...]:
-    """Relaxation fractions R in [0, 1): ``LO:HI:N`` linearly spaced inclusive (0:0.8:7), ``a,b,c`` or one number."""
-    return _parse_grid(text, field, spacing="linear", valid=lambda v: (v >= 0) & (v < 1), what="fractions",
-                       allowed="allowed: LO:HI:N with 0 <= LO <= HI < 1 and N >= 1 (linear, e.g. 0:0.8:7), "
-                               "a comma list, or one number in [0, 1)")
-
-
 def cells_of(alpha_scales: Sequence[float], beta_scales: Sequence[float]) -> tuple[tuple[float, float], ...]:
     """Every (alpha scale, beta scale) pair, alpha-major."""
     return tuple((float(a), float(b)) for a in alpha_scales for b in beta_scales)
@@ -136,7 +90,8 @@ def qlv_base(scenario: Scenario):
     rec = scenario.plant_tissue
     if not isinstance(rec, QLVParams):
         raise ConfigError("--tissue", getattr(rec, "model", "exponential"),
-                          f"allowed: {NAME} for the --tau-scale/--relaxation map (exponential: --alpha-scale/--beta-scale)")
+                          f"allowed: {NAME} for the --tau-scale/--relaxation map "
+                          "(exponential: --alpha-scale/--beta-scale)")
     if math.fsum(rec.g) <= 0.0:
         raise ConfigError(f"tissue.{NAME}.g", list(rec.g),
                           "allowed: fractions with a positive sum (their proportions set the map's terms)")
@@ -168,7 +123,7 @@ def plans(controllers, scenario: Scenario, alpha_scales, beta_scales, noise: tup
     ``form="alpha_beta"``: x, y are the alpha and beta scales; ``form="qlv"``: the tau scale
     and the relaxation fraction (``alpha_scales`` and ``beta_scales`` hold those values).
     """
-    from graspsim.experiments.sweep import SweepPlan
+    from graspsim.experiments.plan import SweepPlan
 
     make_cell = CELL_SCENARIO[form]
     out = []
@@ -239,11 +194,12 @@ def robustness(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[st
 
 
 LEARNERS = ("-adaptive", "-robust")
-"""Name suffixes of the controllers that learn or hedge the tissue (issue 10): ``mpc-adaptive`` is of the ``mpc`` family."""
+"""Name suffixes of the controllers that learn or hedge the tissue: ``mpc-adaptive`` is of the ``mpc`` family."""
 
 
 def family(name: str) -> str | None:
-    """The controller family of a learning controller's label (``mpc-adaptive@applied_horizon=0.01`` -> ``mpc``), else None."""
+    """The controller family of a learning controller's label (``mpc-adaptive@applied_horizon=0.01`` -> ``mpc``),
+    else None."""
     base = name.split("@")[0]
     fam = base
     while any(fam.endswith(sfx) for sfx in LEARNERS):  # mpc-robust-adaptive -> mpc
@@ -253,7 +209,7 @@ def family(name: str) -> str | None:
 
 def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES,
                   *, factor: float = noisemap.NEAR_FACTOR) -> dict[str, Any]:
-    """Issue 10 Sec. 4, per learning controller X of family F (:func:`family`) run beside the known-model
+    """Per learning controller X of family F (:func:`family`) run beside the known-model
     ``F@model=truth`` (and the nominal ``F``, if run), per cell, by mean J:
 
     * ``ratio`` = J(X) / J(F@model=truth); the goal's first half: ratio <= ``factor`` (1.1: within 10 %);

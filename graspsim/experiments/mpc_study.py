@@ -16,8 +16,8 @@ import statistics
 from typing import Any, Mapping, Sequence
 
 from graspsim.experiments import stats
+from graspsim.experiments.specs import ControllerSpec
 from graspsim.experiments.store import cost_field
-from graspsim.experiments.sweep import ControllerSpec
 
 
 def mpc_label(tp: float, ta: float) -> str:

@@ -21,38 +21,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from graspsim.errors import ConfigError
 from graspsim.experiments import stats
 from graspsim.experiments.store import cost_field
-from graspsim.noise import MAX_NOISE_PCT
 
 NEAR_FACTOR = 1.1
-"""A controller "within 10 % of the best" has mean J <= 1.1 x the cell's best (issue 11)."""
+"""A controller "within 10 % of the best" has mean J <= 1.1 x the cell's best."""
 OPEN_LOOP = "olopt"
 FEEDBACK_LINEARIZATION = "fldb"
 MPC = "mpc"
-
-
-def parse_levels(text: str, field: str) -> tuple[float, ...]:
-    """Noise levels in [%]: ``START:STOP:COUNT`` (inclusive, evenly spaced), ``a,b,c`` or one number."""
-    text = str(text).strip()
-    try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
-            if count < 1 or (count == 1 and start != stop) or stop < start:
-                raise ValueError
-            levels = np.linspace(start, stop, count) if count > 1 else np.array([start])
-        else:
-            levels = np.array([float(p) for p in text.split(",") if p.strip()])
-    except ValueError:
-        raise ConfigError(field, text, "allowed: START:STOP:COUNT (e.g. 0:10:11), a comma list, or one number") from None
-    if levels.size == 0 or not np.all(np.isfinite(levels)) or np.any(levels < 0) or np.any(levels > MAX_NOISE_PCT):
-        raise ConfigError(field, text, f"allowed: noise levels in [0, {MAX_NOISE_PCT:g}] % of full scale")
-    out = tuple(dict.fromkeys(round(float(v), 9) for v in levels))
-    return out
 
 
 def cells_of(inputs: Sequence[float], outputs: Sequence[float]) -> tuple[tuple[float, float], ...]:
@@ -162,7 +138,8 @@ def paper_claims(cells: list[dict], controllers: Sequence[str]) -> dict[str, dic
     why = need(OPEN_LOOP)
     frac = sum(c["winner"] == OPEN_LOOP for c in low) / len(low)
     claims["open_loop_best_at_low_input_noise"] = {
-        "definition": f"olopt wins (lowest mean J) in more than half the cells at the lowest input noise ({ins[0]:g} %)",
+        "definition": f"olopt wins (lowest mean J) in more than half the cells at the lowest input noise "
+                      f"({ins[0]:g} %)",
         "holds": None if why else bool(frac > 0.5),
         "evidence": {"fraction_won": frac, "cells": len(low),
                      "significant": sum(c["winner"] == OPEN_LOOP and c["significant"] for c in low)},

@@ -15,7 +15,7 @@
   significant.
 * :func:`near_test`: whether a controller is within a factor (1.1: within 10 %) of
   the cell's best, by the one-sided Wilcoxon signed-rank test of
-  ``factor * J_best - J_candidate > 0`` on their common seeds (issue 11: one controller
+  ``factor * J_best - J_candidate > 0`` on their common seeds (one controller
   best or within 10 % of the best everywhere). With n seeds the smallest one-sided p
   is 1 / 2^n (1e-3 at 10 seeds).
 """

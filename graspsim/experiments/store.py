@@ -277,7 +277,11 @@ def _py_value(name: str, v):
     return v
 
 
-CSV_FIELDS = tuple(n for n in FIELD_NAMES if n not in ("key", "wall_time_s", "n_solves", "solve_median_s", "solve_max_s", "message")) + ("key",)
+CSV_FIELDS = (
+    tuple(n for n in FIELD_NAMES
+          if n not in ("key", "wall_time_s", "n_solves", "solve_median_s", "solve_max_s", "message"))
+    + ("key",)
+)
 """Columns of results.csv: deterministic ones only (no wall times), so the same
 configuration always writes the same file, byte for byte."""
 

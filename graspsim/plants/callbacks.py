@@ -55,7 +55,8 @@ def _python_tissue(data):
 
 
 def python_passive_callback(model, data) -> None:
-    """The tissue force of Eq. 1 (or of a tissue model) added to ``qfrc_passive`` of a tagged grasper (Python, takes the GIL)."""
+    """The tissue force of Eq. 1 (or of a tissue model) added to ``qfrc_passive`` of a tagged grasper
+    (Python, takes the GIL)."""
     ud = data.userdata
     if ud.shape[0] >= 3 and ud[0] == TAG:
         data.qfrc_passive[0] -= tissue_force(data.qpos[0], ud[1], ud[2])

@@ -88,7 +88,8 @@ def grasp_environment(scenario, *, mjcf_path=None, tissue_callback: str = "nativ
     try:
         physics = dm_mujoco.Physics.from_xml_string(xml)
     except Exception as exc:  # dm_control wraps MuJoCo's compile error in its own type
-        raise ConfigError("mjcf", str(mjcf_path or default_mjcf()), f"allowed: a model MuJoCo compiles ({exc})") from None
+        raise ConfigError("mjcf", str(mjcf_path or default_mjcf()),
+                          f"allowed: a model MuJoCo compiles ({exc})") from None
     callbacks.acquire(tissue_callback)
     env = _Environment(
         physics,

@@ -91,7 +91,8 @@ def load_model(scenario, mjcf_path: str | Path | None = None) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise ConfigError("mjcf", str(mjcf_path or default_mjcf()), f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
+        raise ConfigError("mjcf", str(mjcf_path or default_mjcf()),
+                          f"allowed: a model MuJoCo compiles ({_first_line(exc)})") from None
 
 
 def _first_line(exc: Exception) -> str:

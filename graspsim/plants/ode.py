@@ -43,9 +43,10 @@ def tissue_sample_step(tissue):
 
     Returns ``(step, step_njit, key)``: ``step(plant, force, x)`` is ``register_jitable`` (for the
     compiled loop), ``step_njit`` the same compiled for Python (the plain loop), so both
-    paths run one code; ``key`` names the model's code the same way in every process. ``plant = (params, h, substeps, prm, work)`` with params =
-    (m, d, alpha, beta, peak_force) of :class:`graspsim.params.TissueParams` (m, d and the
-    peak force are read), prm the tissue's packed parameters and work (5, nx) scratch.
+    paths run one code; ``key`` names the model's code the same way in every process.
+    ``plant = (params, h, substeps, prm, work)`` with params = (m, d, alpha, beta, peak_force) of
+    :class:`graspsim.params.TissueParams` (m, d and the peak force are read), prm the tissue's
+    packed parameters and work (5, nx) scratch.
     """
     kern = tissue_dynamics.kernels(tissue)
     if kern not in _STEPS:

@@ -4,7 +4,7 @@ The plant's compiled loop is specialised to one model (:func:`graspsim.tissues.d
 A control law cannot be: the compiled loop of :mod:`graspsim.fastloop` is compiled once per
 plant, with every law in it, whatever the controllers believe. So the laws that model the
 tissue (FLDB's inversion and observer, the n-state EKF of
-:mod:`graspsim.controllers.estimators`) name their model by its index in :data:`INDEXED` and
+:mod:`graspsim.controllers.estimation.state_ekf`) name their model by its index in :data:`INDEXED` and
 call the model's own scalar functions through :func:`force` and :func:`internal_rate`, the
 same sources as the plant. :func:`rk4_step` is the classical RK4 of the n-state plant in the
 order and arithmetic of :func:`graspsim.tissues.dynamics.kernels` (``rk4_step``), on flat

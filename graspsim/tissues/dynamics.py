@@ -89,7 +89,7 @@ def casadi_rates(model, n_internal: int, x, u, prm, mass, damping):
     Every argument but ``model`` (a :class:`~graspsim.tissues.base.TissueModel`) and
     ``n_internal`` may be a symbol: ``x`` (nx,) and ``prm`` (the packed parameter vector) are
     indexed, so a problem can take the tissue's parameters, the mass and the damping as
-    parameters (``graspsim.controllers.transcription``) or as numbers (:func:`casadi_dynamics`).
+    parameters (``graspsim.controllers.optimal.transcription``) or as numbers (:func:`casadi_dynamics`).
     """
     import casadi as ca
 
@@ -197,7 +197,7 @@ def _scalar_rk4(force_fn, rate_fn, n_internal: int) -> Callable:
     each stage's stores could alias ``prm`` and the state, so LLVM reloaded beta and p and
     evaluated the same exp(beta p) once per use (three a stage on ``qlv``, not one), and
     every row view of the scratch took an atomic reference count (16 a step): the 4-state
-    closed loop took 2.0-2.8x the 2-state one (issue 9 Sec. 7). The arithmetic is the
+    closed loop took 2.0-2.8x the 2-state one. The arithmetic is the
     array version's, term for term (``x + 0.5 h k``, then ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``),
     so the states are the same to the bit (``tests/test_tissues.py``).
     """

@@ -29,9 +29,9 @@ Off the tissue (p < 0) the elastic response is continued as the paper's law is
 (F_e < 0) and the states obey the same equations: each relaxes with its own tau_i
 towards the (small) elastic response there. Nothing is switched at p = 0.
 
-Defaults (chosen, not fitted: liver values of tau_i and g_i are not settled, issue 9):
+Defaults (chosen, not fitted: liver values of tau_i and g_i are not settled):
 alpha = 25 N and beta = 15 1/m, the paper's liver law (Sec. V), as the elastic
-response; two Prony terms tau = (0.5 s, 5 s) (the values issue 9 suggests) with
+response; two Prony terms tau = (0.5 s, 5 s) with
 fractions g = (0.3, 0.2), so that a held squeeze sheds at most half its force
 (g_inf = 0.5): after a step G(1 s) = 0.704 and G(8 s) = 0.540, i.e. most of the
 relaxable force is gone within the 8-s hold of the paper's reference (Sec. II-B).

@@ -150,7 +150,7 @@ def figure_map(win: np.ndarray, significant: np.ndarray, logj: Mapping[str, np.n
 def figure_learning(ratios: Mapping[str, np.ndarray], knowns: Mapping[str, str], xs: Sequence[float],
                     ys: Sequence[float], path: str | Path, *, title: str, xlabel: str, ylabel: str,
                     factor: float = 1.1) -> None:
-    """Per learning controller, log10 of J over the known-model J (issue 10 Sec. 4), cells within
+    """Per learning controller, log10 of J over the known-model J, cells within
     ``factor`` outlined, the ratio written in each cell. ``ratios``: name -> (len(ys), len(xs))."""
     n = len(ratios)
     fig, axes = plt.subplots(1, n, figsize=(max(6.5, 4.6 * n), 4.6), constrained_layout=True, squeeze=False)

@@ -35,9 +35,9 @@ and, if it estimates the state with the EKF, the filter's estimate x_hat_{k|k} a
 sample with its +-2 sigma band, ``estimate/{position,velocity}[_low,_high]`` [m, m/s]. An adaptive
 controller (``fldb-adaptive``) adds what it learns of the tissue, ``tissue/{alpha,beta}`` with
 ``_low``/``_high`` (+-2 sigma) and ``_true`` (the plant's value) [N, 1/m], replayed by the
-estimator's own functions (:func:`~controllers.identification.replay`). The
+estimator's own functions (:func:`~graspsim.controllers.estimation.identification.replay`). The
 estimate is replayed from the recorded measurements and commands by the filter's own
-functions (:func:`~controllers.estimators.filter_record`): the same numbers the loop had.
+functions (:func:`~graspsim.controllers.estimation.state_ekf.filter_record`): the same numbers the loop had.
 
 Every recording ships its default layout (:func:`layout`, :func:`blueprint`): one tab per
 condition; per controller a position panel (position, reference, measurement, plan), a
@@ -169,7 +169,8 @@ def layout(runs: Sequence[RunEntry]) -> dict[str, list[list[Panel]]]:
                                      tuple(f"{b}/tissue/{name}{x}" for x in ("", "_low", "_high", "_true"))))
             if r.plans:
                 col.append(Panel("spatial3d", f"{who}: plan at the cursor (x: time ahead [10 ms], z: x1 [mm])",
-                                 f"{b}/plan", tuple(f"{b}/plan/{n}" for n in ("trajectory", "actual", "reference", "now")),
+                                 f"{b}/plan",
+                                 tuple(f"{b}/plan/{n}" for n in ("trajectory", "actual", "reference", "now")),
                                  extent=r.plan_extent))
             columns.append(col)
         columns.append([
@@ -197,7 +198,8 @@ def _view(p: Panel):
         return rrb.TimeSeriesView(name=p.name, origin=p.origin, contents=list(p.contents))
     if p.extent is not None:  # the plan plane y = 0: look at it from -y, z up, framing its extent
         cx, cz = 0.5 * p.extent[0], 0.5 * p.extent[1]
-        eye = rrb.EyeControls3D(position=(cx, -1.6 * max(p.extent), cz), look_target=(cx, 0.0, cz), eye_up=(0.0, 0.0, 1.0))
+        eye = rrb.EyeControls3D(position=(cx, -1.6 * max(p.extent), cz), look_target=(cx, 0.0, cz),
+                                eye_up=(0.0, 0.0, 1.0))
         return rrb.Spatial3DView(name=p.name, origin=p.origin, contents=list(p.contents), eye_controls=eye)
     return rrb.Spatial3DView(name=p.name, origin=p.origin, contents=list(p.contents))
 
@@ -343,10 +345,12 @@ class Recorder:
         for name, lines in (("trajectory", strips), ("actual", actual), ("reference", ref)):
             self.rec.send_columns(f"{base}/plan/{name}", indexes=idx, columns=rr.LineStrips3D.columns(strips=lines))
         self.rec.log(f"{base}/plan", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        colors = {"trajectory": ((200, 90, 20), 0.4), "actual": ((40, 40, 40), 0.25), "reference": ((60, 160, 60), 0.25)}
+        colors = {"trajectory": ((200, 90, 20), 0.4), "actual": ((40, 40, 40), 0.25),
+                  "reference": ((60, 160, 60), 0.25)}
         for name, (rgb, radius) in colors.items():
-            self.rec.log(f"{base}/plan/{name}", rr.LineStrips3D.from_fields(colors=[rgb], radii=radius,
-                                                                            labels=[name], show_labels=False), static=True)
+            self.rec.log(f"{base}/plan/{name}",
+                         rr.LineStrips3D.from_fields(colors=[rgb], radii=radius, labels=[name], show_labels=False),
+                         static=True)
         # the jaw at the cursor, in the plane of the latest plan
         step = max(1, int(round(1.0 / (BOX_RATE_HZ * dt))))
         tb = rollout.t[: n + 1 : step]
@@ -425,7 +429,7 @@ def running_cost(rollout) -> dict[str, np.ndarray]:
 
 def _tissue_series(rollout, trace, t_in, stride) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """An adaptive controller's alpha and beta with +-2 sigma and the truth, per logged sample."""
-    from graspsim.controllers.identification import replay
+    from graspsim.controllers.estimation.identification import replay
 
     rep = replay(trace["estimator_params"], trace["estimator_initial"], rollout.y, rollout.u_cmd)
     truth = rollout.config["scenario"]["tissue"]
@@ -441,7 +445,7 @@ def _tissue_series(rollout, trace, t_in, stride) -> list[tuple[str, np.ndarray, 
 
 def estimates(rollout) -> tuple[np.ndarray, np.ndarray]:
     """The controller's EKF estimate x_hat_{k|k} (N, 2) and covariance P_{k|k} (N, 2, 2) per sample."""
-    from graspsim.controllers.estimators import filter_record
+    from graspsim.controllers.estimation.state_ekf import filter_record
 
     tr = rollout.trace
     return filter_record(tr["ekf_params"], tr["ekf_initial_state"], rollout.y[:, 0], rollout.u_cmd)

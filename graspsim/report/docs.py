@@ -1,0 +1,511 @@
+"""The documentation's numbers, rendered from results files: no number in the docs is typed.
+
+Each results file is written by a graspsim command and committed under ``docs/``:
+
+============================================ =============================================
+source                                       made by (its ``command.txt``, or the file's own record)
+============================================ =============================================
+``docs/results/reproduce/results.json``      ``graspsim reproduce`` (and the figures beside it)
+``docs/results/crosscheck/results.json``     ``graspsim crosscheck --json``
+``docs/bench.json``                          ``graspsim bench --out docs``
+============================================ =============================================
+
+:func:`generate` turns them into Markdown pages under ``docs/results/generated/`` (each
+page says which command made its numbers), copies the reproduction's figures into
+``docs/figures/`` and fills the README's headline table between the marker comments
+:data:`README_START` and :data:`README_END`. :func:`check` says which of those outputs
+differ from what is on disk (CI's ``--check``). A source that is missing renders as a page
+saying so, never as stale numbers.
+
+The pages are included into the site by MyST's ``{include}`` directive.
+
+    >>> from graspsim.report.docs import fmt
+    >>> fmt(6.2311e-4)
+    '6.23e-4'
+    >>> fmt(float("inf"))
+    'diverged'
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import shlex
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from graspsim.report import api
+
+README_START = "<!-- docs_results:reproduce-table:start -->"
+README_END = "<!-- docs_results:reproduce-table:end -->"
+"""The README's headline table lives between these two lines; the rest of the README is prose."""
+
+CONDITION_TITLES = {
+    "none": "no noise",
+    "input": "5 % input",
+    "output": "5 % output",
+    "both": "5 % input and output",
+}
+"""Row titles of the paper's four noise conditions (the keys of ``results.json``'s table)."""
+
+CONVENTION_TITLES = {
+    "measured": "position term of J on the measured output (the paper preset)",
+    "true": "position term of J on the true state",
+}
+
+GENERATED = Path("results") / "generated"
+"""Where the pages go, relative to the docs folder."""
+
+
+def fmt(x: float | None, digits: int = 3, *, sci: bool = False) -> str:
+    """A number as the docs print it: ``digits`` significant digits, short exponent (always with ``sci``)."""
+    if x is None:
+        return "–"
+    if isinstance(x, int) and not isinstance(x, bool):
+        return str(x)
+    x = float(x)
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "diverged"
+    if x == 0.0:
+        return "0"
+    if not sci and 1e-2 <= abs(x) < 1e4:
+        text = f"{x:.{digits}g}"
+        return text
+    mantissa, exponent = f"{x:.{digits - 1}e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def ratio(x: float | None) -> str:
+    """A ratio to the paper's value, two decimals."""
+    if x is None:
+        return "–"
+    return "diverged" if math.isinf(float(x)) else f"{float(x):.2f}"
+
+
+def _read_json(path: Path) -> Any | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def command_of(results: Mapping[str, Any] | None, folder: Path, default: str) -> str:
+    """The command that wrote a results file.
+
+    Its own record first (a ``"command_line"`` entry, or ``config.command_line``), then
+    ``command.txt`` beside it (written by ``scripts/docs_produce.sh``), else ``default``.
+    """
+    for holder in (results or {}, (results or {}).get("config") or {}):
+        if isinstance(holder, Mapping) and isinstance(holder.get("command_line"), str):
+            return holder["command_line"]
+        argv = holder.get("argv") if isinstance(holder, Mapping) else None
+        if isinstance(argv, list) and argv:
+            return shlex.join(["graspsim", *map(str, argv)])
+    beside = folder / "command.txt"
+    if beside.is_file():
+        return beside.read_text().strip()
+    return default
+
+
+def _made_by(command: str, source: str) -> str:
+    return f"*Generated from `{source}`, written by `{command}`.*\n"
+
+
+def _missing(source: str, command: str) -> str:
+    return f"*No results file `{source}` yet: run `{command}` and `python scripts/docs_results.py`.*\n"
+
+
+# --------------------------------------------------------------------------- reproduce
+
+
+def reproduce_table(results: Mapping[str, Any], convention: str = "measured", *, ratios: bool = True) -> str:
+    """Mean J per controller (columns) and noise condition (rows), the paper's ratio in brackets."""
+    table = results["table"][convention]
+    names = _controllers(results, table)
+    head = "| condition | " + " | ".join(names) + " | ranking | paper's ranking |"
+    rule = "|---" * (len(names) + 3) + "|"
+    lines = [head, rule]
+    for cond, block in _conditions(table):
+        cells = []
+        for name in names:
+            e = block["controllers"].get(name)
+            if e is None:
+                cells.append("–")
+                continue
+            text = fmt(e["mean"], sci=True)
+            if ratios and e.get("ratio") is not None:
+                text += f" ({ratio(e['ratio'])})"
+            cells.append(text)
+        ranking = " < ".join(block["ranking"])
+        paper = " < ".join(block.get("paper_ranking") or [])
+        match = {True: " ✓", False: " ✗", None: ""}[block.get("ranking_matches")]
+        lines.append(f"| {CONDITION_TITLES.get(cond, cond)} | " + " | ".join(cells)
+                     + f" | {ranking} | {paper}{match} |")
+    return "\n".join(lines) + "\n"
+
+
+def reproduce_intervals(results: Mapping[str, Any], convention: str = "measured") -> str:
+    """Mean J, its interval over seeds and the paper's single trial, one row per controller and condition."""
+    table = results["table"][convention]
+    names = _controllers(results, table)
+    lines = ["| condition | controller | mean J | interval | seeds | paper | ratio |",
+             "|---|---|---|---|---|---|---|"]
+    for cond, block in _conditions(table):
+        for name in names:
+            e = block["controllers"].get(name)
+            if e is None:
+                continue
+            lines.append(f"| {CONDITION_TITLES.get(cond, cond)} | {name} | {fmt(e['mean'], sci=True)} | "
+                         f"[{fmt(e['low'], sci=True)}, {fmt(e['high'], sci=True)}] | {e['n']} | "
+                         f"{fmt(e.get('paper'), 4, sci=True)} | {ratio(e.get('ratio'))} |")
+    return "\n".join(lines) + "\n"
+
+
+def _conditions(table: Mapping[str, Any]) -> list[tuple[str, Any]]:
+    """The conditions in the paper's order (none, input, output, both), any others after."""
+    known = [(c, table[c]) for c in CONDITION_TITLES if c in table]
+    return known + [(c, b) for c, b in table.items() if c not in CONDITION_TITLES]
+
+
+def _controllers(results: Mapping[str, Any], table: Mapping[str, Any]) -> list[str]:
+    """The controllers in the order the run was given them (its configuration), any others after."""
+    names: list[str] = [c.get("label") or c.get("name") for c in
+                        ((results.get("config") or {}).get("table") or {}).get("controllers") or []]
+    for block in table.values():
+        for name in block["controllers"]:
+            if name not in names:
+                names.append(name)
+    return names
+
+
+def reproduce_map(results: Mapping[str, Any], convention: str = "measured") -> str:
+    """The Fig. 6 map of the run: the winner per noise cell, cells won, and the paper's claims."""
+    m = results.get("map")
+    if not m:
+        return "*This run drew no map (`--map-seeds 0`).*\n"
+    cells = m.get(f"cells_{convention}") or []
+    levels = m.get("levels") or {}
+    ins, outs = levels.get("input_noise") or [], levels.get("output_noise") or []
+    lines = [(f"{len(ins)} × {len(outs)} noise levels, {len(m.get('seeds') or [])} seeds per cell; "
+             f"winner per cell ({m.get('paired_test', 'paired test')}, α = {fmt(m.get('alpha'))}; "
+             "* marks a winner that is not significant):"), ""]
+    if cells and ins and outs:
+        grid = {(float(c["input_noise"]), float(c["output_noise"])): c for c in cells}
+        lines.append("| input \\ output noise | " + " | ".join(f"{fmt(o)} %" for o in outs) + " |")
+        lines.append("|---" * (len(outs) + 1) + "|")
+        for i in ins:
+            row = []
+            for o in outs:
+                c = grid.get((float(i), float(o)))
+                row.append("–" if c is None else f"{c['winner']}{'' if c.get('significant') else '*'}")
+            lines.append(f"| {fmt(i)} % | " + " | ".join(row) + " |")
+        lines.append("")
+        won: dict[str, int] = {}
+        for c in cells:
+            won[c["winner"]] = won.get(c["winner"], 0) + 1
+        cover = m.get(f"coverage_{convention}") or {}
+        names = list(cover) or sorted(won)
+        lines += ["| controller | cells won | best or within 10 % of the best |", "|---|---|---|"]
+        for name in names:
+            within = (cover.get(name) or {}).get("within")
+            lines.append(f"| {name} | {won.get(name, 0)} of {len(cells)} | "
+                         f"{'–' if within is None else f'{within} of {len(cells)}'} |")
+        lines.append("")
+    claims = m.get(f"claims_{convention}") or {}
+    if claims:
+        lines += ["| claim of the paper | definition | holds |", "|---|---|---|"]
+        for name, claim in claims.items():
+            verdict = {True: "yes", False: "no", None: "not evaluated"}[claim.get("holds")]
+            definition = str(claim.get("definition", "")).replace("|", "/")
+            lines.append(f"| {name.replace('_', ' ')} | {definition} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
+def reproduce_pages(results: Mapping[str, Any] | None, command: str, source: str) -> dict[str, str]:
+    """The reproduction's pages: the headline table, both conventions with intervals, the map."""
+    if results is None:
+        miss = _missing(source, command)
+        return {"reproduce_table.md": miss, "reproduce_true.md": miss, "reproduce_intervals.md": miss,
+                "reproduce_map.md": miss, "reproduce_about.md": miss}
+    seeds = results.get("seeds") or []
+    about = (f"{len(seeds)} seeds per controller and condition; {results.get('interval', 'interval over seeds')}. "
+             f"Package versions: " + ", ".join(f"{k} {v}" for k, v in (results.get("versions") or {}).items()
+                                               if k in ("graspsim", "numpy", "numba", "casadi", "mujoco")) + ".\n")
+    made = _made_by(command, source)
+    return {
+        "reproduce_table.md": made + "\n" + reproduce_table(results, "measured"),
+        "reproduce_true.md": made + "\n" + reproduce_table(results, "true", ratios=False),
+        "reproduce_intervals.md": made + "\n" + reproduce_intervals(results, "measured"),
+        "reproduce_map.md": made + "\n" + reproduce_map(results),
+        "reproduce_about.md": made + "\n" + about,
+    }
+
+
+def readme_block(results: Mapping[str, Any] | None, command: str) -> str:
+    """The README's headline table (measured convention, ratios to the paper)."""
+    if results is None:
+        return f"*Run `{command}` and `python scripts/docs_results.py` for this table.*\n"
+    return (reproduce_table(results, "measured")
+            + f"\nMean J of Eq. 4 over {len(results.get('seeds') or [])} seeds (ratio to the paper's value in "
+            f"brackets); generated from `docs/results/reproduce/results.json`, written by `{command}`.\n")
+
+
+# --------------------------------------------------------------------------- crosscheck
+
+
+def crosscheck_page(results: Mapping[str, Any] | None, command: str, source: str) -> str:
+    """Largest deviation of MuJoCo from the ODE per controller, beside the acceptance bounds."""
+    if results is None:
+        return _missing(source, command)
+    tol = results.get("tolerance", {})
+    lines = [_made_by(command, source), "",
+             (f"Noise {fmt(results.get('input_noise'))} % input, {fmt(results.get('output_noise'))} % output, "
+             f"seed {results.get('seed')}, tissue `{(results.get('tissue') or {}).get('model', 'exponential')}`; "
+             f"bounds {fmt(tol.get('position_m'))} m and {fmt(tol.get('velocity_m_s'))} m/s."), "",
+             "| controller | max abs dx1 [m] | max abs dx2 [m/s] | max abs du [N] | relative dJ | within bounds |",
+             "|---|---|---|---|---|---|"]
+    for r in results.get("rows", []):
+        lines.append(f"| {r['controller']} | {fmt(r['position'])} | {fmt(r['velocity'])} | "
+                     f"{fmt(r['applied_force'])} | {fmt(r['cost_rel'])} | {'yes' if r['ok'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- bench
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    out: list[tuple[str, Any]] = []
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, Mapping):
+            out += _flatten(v, key)
+        elif isinstance(v, (int, float, str, bool)) or v is None:
+            out.append((key, v))
+    return out
+
+
+BENCH_SKIP = ("machine", "versions")
+
+
+def bench_page(bench: Mapping[str, Any] | None, command: str, source: str) -> str:
+    """Every figure of ``graspsim bench``'s JSON, by key, and the machine it ran on."""
+    if bench is None:
+        return _missing(source, command)
+    lines = [_made_by(command, source), ""]
+    if bench.get("quick"):
+        lines += ["**This file is from `--quick` (a shape check): its times mean nothing.**", ""]
+    machine = bench.get("machine") or {}
+    versions = bench.get("versions") or {}
+    if machine or versions:
+        lines.append("Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()) + ".  ")
+        lines.append("Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
+        lines.append("")
+    lines += ["| figure | value |", "|---|---|"]
+    for key, value in _flatten({k: v for k, v in bench.items() if k not in BENCH_SKIP}):
+        if isinstance(value, bool) or value is None:
+            text = str(value).lower()
+        elif isinstance(value, (int, float)):
+            text = fmt(value)
+        else:
+            text = str(value).replace("|", "\\|")
+        lines.append(f"| `{key}` | {text} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def figures_page(folder: Path, command: str, figures_dir: Path, docs: Path) -> tuple[str, dict[Path, bytes]]:
+    """The reproduction's figures: copied into ``docs/figures/`` and listed with the command that drew them."""
+    copies: dict[Path, bytes] = {}
+    lines = []
+    for png in sorted(folder.glob("*.png")):
+        target = figures_dir / png.name
+        copies[target] = png.read_bytes()
+        # "/" is the docs' source folder to Sphinx, wherever the page is included
+        rel = "/" + target.relative_to(docs).as_posix()
+        lines += [f"```{{figure}} {rel}", f":alt: {png.stem}", "",
+                  f"`{png.name}`, drawn by `{command}`.", "```", ""]
+    if not lines:
+        return "*No figures yet.*\n", copies
+    return "\n".join(lines), copies
+
+
+
+# --------------------------------------------------------------------------- from the code itself
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The attribute docstrings of a dataclass (the string literal under each field), by field name."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, after in itertools.pairwise(body):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)):
+            docs[node.target.id] = _plain(after.value.value)
+    return docs
+
+
+def _plain(doc: str) -> str:
+    """A docstring as one Markdown line: reST literals as Markdown ones, no tracker references."""
+    import re
+
+    text = " ".join(doc.split()).replace("``", "`")
+    return re.sub(r"\s*\(issue \d+[^)]*\)", "", text)
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool) or v is None:
+        return f"`{v}`"
+    if isinstance(v, (int, float)):
+        return fmt(v, 4)
+    return f"`{v}`"
+
+
+def dataclass_table(obj: Any, title: str = "field") -> str:
+    """One row per field of a dataclass instance: name, value, the field's docstring."""
+    from dataclasses import fields
+
+    docs = field_docs(type(obj))
+    lines = [f"| {title} | value | meaning |", "|---|---|---|"]
+    for f in fields(obj):
+        lines.append(f"| `{f.name}` | {_value(getattr(obj, f.name))} | {docs.get(f.name, '').replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
+
+
+def parameters_page() -> str:
+    """The paper's model, task and conventions as the code's defaults hold them (the ``paper`` preset)."""
+    from graspsim.presets import Scenario
+
+    s = Scenario()
+    t = s.tissue
+    derived = [
+        ("x_max: the position the peak force holds, ln(1 + F/alpha)/beta", t.max_position * 1e3, "mm"),
+        ("velocity scale of Sec. V", t.max_velocity * 1e3, "mm/s"),
+        ("hold position x1r on [hold_start, hold_end]", s.reference.hold_position * 1e3, "mm"),
+        ("rho of Eq. 25, (x_max / peak force)^2", s.task_weights.control, "1/(N^2 s)"),
+        ("samples in a run", s.n_samples, ""),
+    ]
+    out = [("*Generated from the defaults of `graspsim.presets.Scenario()` (the `paper` preset) by "
+           "`python scripts/docs_results.py`.*"), "",
+           "**Tissue (Eq. 1, liver), `graspsim.params.TissueParams`**", "", dataclass_table(t),
+           "**Cost weights (Eq. 4, 25), `graspsim.params.CostWeights`**", "", dataclass_table(s.weights),
+           "**Reference (Sec. II-B), `graspsim.reference.ReferenceSpec`**", "", dataclass_table(s.reference_spec),
+           "**Conventions the paper leaves open, `graspsim.presets.Conventions`**", "",
+           dataclass_table(s.conventions),
+           "**Derived**", "", "| quantity | value | unit |", "|---|---|---|"]
+    out += [f"| {name} | {fmt(v, 4)} | {unit} |" for name, v, unit in derived]
+    return "\n".join(out) + "\n"
+
+
+def controllers_page() -> str:
+    """Every registered controller: its name, its module and the first line of its docstring."""
+    from graspsim.controllers.core.base import available, controller_class
+
+    lines = [("*Generated from the controller registry (`graspsim.controllers.available()`) by "
+             "`python scripts/docs_results.py`.*"), "",
+             "| name | module | what it is |", "|---|---|---|"]
+    for name in available():
+        cls = controller_class(name)
+        doc = (cls.__doc__ or "").strip().splitlines()
+        lines.append(f"| `{name}` | `{cls.__module__}` | {_plain(doc[0] if doc else '').replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
+    """Every output (path -> content) rendered from the results files under ``docs``."""
+    docs = Path(docs)
+    out_dir = docs / GENERATED
+    outputs: dict[Path, bytes] = {}
+
+    rep_dir = docs / "results" / "reproduce"
+    rep = _read_json(rep_dir / "results.json")
+    rep_cmd = command_of(rep, rep_dir, "graspsim reproduce")
+    rep_src = "docs/results/reproduce/results.json"
+    for name, text in reproduce_pages(rep, rep_cmd, rep_src).items():
+        outputs[out_dir / name] = text.encode()
+    fig_text, copies = figures_page(rep_dir, rep_cmd, docs / "figures", docs)
+    outputs[out_dir / "reproduce_figures.md"] = fig_text.encode()
+    outputs.update(copies)
+
+    cc_dir = docs / "results" / "crosscheck"
+    cc = _read_json(cc_dir / "results.json")
+    outputs[out_dir / "crosscheck.md"] = crosscheck_page(
+        cc, command_of(cc, cc_dir, "graspsim crosscheck --json"), "docs/results/crosscheck/results.json").encode()
+
+    bench = _read_json(docs / "bench.json")
+    bench_cmd = "graspsim bench --out docs"
+    if (docs / "bench.command.txt").is_file():
+        bench_cmd = (docs / "bench.command.txt").read_text().strip()
+    elif bench and isinstance(bench.get("command_line"), str):
+        bench_cmd = bench["command_line"]
+    outputs[out_dir / "bench.md"] = bench_page(bench, bench_cmd, "docs/bench.json").encode()
+
+    outputs[out_dir / "parameters.md"] = parameters_page().encode()
+    outputs[out_dir / "controllers.md"] = controllers_page().encode()
+    outputs.update(api.pages(docs / "reference" / "api"))
+
+    if readme is not None and Path(readme).is_file():
+        outputs[Path(readme)] = fill_readme(Path(readme).read_text(), readme_block(rep, rep_cmd)).encode()
+    return outputs
+
+
+def fill_readme(text: str, block: str) -> str:
+    """``text`` with the part between the markers replaced by ``block`` (unchanged without markers)."""
+    if README_START not in text or README_END not in text:
+        return text
+    head, rest = text.split(README_START, 1)
+    _, tail = rest.split(README_END, 1)
+    return f"{head}{README_START}\n{block}{README_END}{tail}"
+
+
+def write(outputs: Mapping[Path, bytes]) -> list[Path]:
+    """Write the outputs that differ from the disk; returns those written."""
+    written = []
+    for path, content in outputs.items():
+        if not path.is_file() or path.read_bytes() != content:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(content)
+            written.append(path)
+    return written
+
+
+def check(outputs: Mapping[Path, bytes]) -> list[Path]:
+    """The outputs whose file on disk differs from what the results files render (empty: up to date)."""
+    return [p for p, content in outputs.items() if not p.is_file() or p.read_bytes() != content]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="docs_results", allow_abbrev=False,
+        description="Render the docs' results pages and the README's table from the committed results files.",
+        epilog="example: python scripts/docs_results.py --check")
+    parser.add_argument("--docs", type=Path, default=Path("docs"), help="the docs folder (default docs)")
+    parser.add_argument("--readme", type=Path, default=Path("README.md"), help="the README to fill (default README.md)")
+    parser.add_argument("--check", action="store_true",
+                        help="write nothing; exit 1 naming every output that differs from its results file")
+    args = parser.parse_args(argv)
+    outputs = generate(args.docs, args.readme)
+    if args.check:
+        stale = check(outputs)
+        for p in stale:
+            print(f"docs_results: stale: {p} (run python scripts/docs_results.py)")
+        return 1 if stale else 0
+    for p in write(outputs):
+        print(f"docs_results: wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

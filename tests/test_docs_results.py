@@ -1,0 +1,115 @@
+"""The docs' results pages carry the numbers of their results files, and --check sees a stale page."""
+
+from __future__ import annotations
+
+import json
+import re
+
+from graspsim.report import docs as docs_results
+
+CONDITIONS = {"none": (0.0, 0.0), "input": (5.0, 0.0), "output": (0.0, 5.0), "both": (5.0, 5.0)}
+NAMES = ("pid", "fldb")
+
+
+def _results(scale: float = 1.0) -> dict:
+    """A tiny reproduce results.json: made-up means, each one distinct so a mix-up shows."""
+    table = {}
+    for conv_i, conv in enumerate(("measured", "true")):
+        table[conv] = {}
+        for ci, (cond, cell) in enumerate(CONDITIONS.items()):
+            entries = {}
+            for ni, name in enumerate(NAMES):
+                mean = scale * (1.234 + ni + 0.1 * ci + 0.01 * conv_i) * 10.0 ** (-4 - ci)
+                entries[name] = {"mean": mean, "low": 0.9 * mean, "high": 1.1 * mean, "n": 3, "n_diverged": 0,
+                                 "paper": mean / 1.5, "ratio": 1.5}
+            table[conv][cond] = {"cell": list(cell), "controllers": entries,
+                                 "ranking": ["pid", "fldb"], "paper_ranking": ["pid", "fldb"],
+                                 "ranking_matches": True, "best_matches": True}
+    return {"command": "reproduce", "seeds": [0, 1, 2], "table": table, "map": None,
+            "interval": "95 % Student-t interval of the mean over seeds", "versions": {"graspsim": "0"}}
+
+
+def _layout(tmp_path, results: dict) -> tuple:
+    docs = tmp_path / "docs"
+    rep = docs / "results" / "reproduce"
+    rep.mkdir(parents=True)
+    (rep / "results.json").write_text(json.dumps(results))
+    (rep / "command.txt").write_text("graspsim reproduce --seeds 3\n")
+    cc = docs / "results" / "crosscheck"
+    cc.mkdir(parents=True)
+    (cc / "results.json").write_text(json.dumps({
+        "tissue": {"model": "exponential"}, "input_noise": 5.0, "output_noise": 5.0, "seed": 0,
+        "tolerance": {"position_m": 1e-9, "velocity_m_s": 1e-8},
+        "rows": [{"controller": "fldb", "position": 6.939e-18, "velocity": 1.388e-16, "applied_force": 7.461e-14,
+                  "cost_rel": 0.0, "ok": True}]}))
+    (docs / "bench.json").write_text(
+        json.dumps({"quick": False, "ode_run_s": {"pid": 0.02683}, "mpc_solve_ms": {"median": 1.539}})
+    )
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\n{docs_results.README_START}\nold\n{docs_results.README_END}\n\ntail\n")
+    return docs, readme
+
+
+def _numbers(text: str) -> list[float]:
+    return [float(m) for m in re.findall(r"(?<![\w.])\d+\.\d+(?:e-?\d+)?(?![\w.])", text)]
+
+
+def test_reproduce_table_carries_every_mean_of_the_file(tmp_path):
+    results = _results()
+    docs, readme = _layout(tmp_path, results)
+    outputs = docs_results.generate(docs, readme)
+    page = outputs[docs / "results" / "generated" / "reproduce_table.md"].decode()
+    assert "graspsim reproduce --seeds 3" in page  # the command that made it
+    rows = [line for line in page.splitlines() if line.startswith("| ") and "condition" not in line]
+    assert len(rows) == len(CONDITIONS)
+    for row, cond in zip(rows, CONDITIONS):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        for name, cell in zip(NAMES, cells[1:]):
+            mean_text, ratio_text = cell.split(" (")
+            want = results["table"]["measured"][cond]["controllers"][name]["mean"]
+            assert float(mean_text) == float(f"{want:.2e}"), (cond, name, cell)
+            assert float(ratio_text.rstrip(")")) == 1.5
+    # the README gets the same table between its markers, and keeps the rest
+    text = outputs[readme].decode()
+    assert text.startswith("# x\n") and text.rstrip().endswith("tail") and "old" not in text
+    assert rows[0] in text
+
+
+def test_other_pages_carry_their_files_numbers(tmp_path):
+    docs, readme = _layout(tmp_path, _results())
+    outputs = docs_results.generate(docs, readme)
+    cross = outputs[docs / "results" / "generated" / "crosscheck.md"].decode()
+    assert {6.94e-18, 1.39e-16, 7.46e-14} <= set(_numbers(cross))
+    bench = outputs[docs / "results" / "generated" / "bench.md"].decode()
+    assert "`ode_run_s.pid` | 0.0268" in bench and "`mpc_solve_ms.median` | 1.54" in bench
+    true_page = outputs[docs / "results" / "generated" / "reproduce_true.md"].decode()
+    want = _results()["table"]["true"]["none"]["controllers"]["pid"]["mean"]
+    assert float(f"{want:.2e}") in _numbers(true_page)
+
+
+def test_check_finds_a_page_that_no_longer_matches_its_file(tmp_path):
+    docs, readme = _layout(tmp_path, _results())
+    docs_results.write(docs_results.generate(docs, readme))
+    assert docs_results.check(docs_results.generate(docs, readme)) == []
+    # new results: every page that shows them is stale until regenerated
+    (docs / "results" / "reproduce" / "results.json").write_text(json.dumps(_results(scale=2.0)))
+    stale = docs_results.check(docs_results.generate(docs, readme))
+    assert docs / "results" / "generated" / "reproduce_table.md" in stale and readme in stale
+    assert docs_results.main(["--docs", str(docs), "--readme", str(readme), "--check"]) == 1
+    assert docs_results.main(["--docs", str(docs), "--readme", str(readme)]) == 0
+    assert docs_results.main(["--docs", str(docs), "--readme", str(readme), "--check"]) == 0
+
+
+def test_missing_results_render_as_a_note_not_as_numbers(tmp_path):
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    outputs = docs_results.generate(docs)
+    page = outputs[docs / "results" / "generated" / "reproduce_table.md"].decode()
+    assert "No results file" in page and _numbers(page) == []
+
+
+def test_fmt():
+    assert docs_results.fmt(6.2311e-4) == "6.23e-4"
+    assert docs_results.fmt(0.02683) == "0.0268"
+    assert docs_results.fmt(float("inf")) == "diverged"
+    assert docs_results.fmt(None) == "–"
