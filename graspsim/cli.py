@@ -15,7 +15,8 @@ import sys
 
 from graspsim.errors import ConfigError, GraspsimError
 
-COMMANDS = ("run", "crosscheck", "tune_pid", "reproduce", "map", "mismatch", "mpc_study", "bench", "view", "identify")
+COMMANDS = ("run", "controllers", "benchmark", "crosscheck", "tune_pid", "reproduce", "map", "mismatch",
+            "mpc_study", "bench", "view", "identify")
 
 
 EXAMPLES = """examples:

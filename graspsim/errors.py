@@ -62,3 +62,14 @@ def require_choice(field: str, value: object, choices: tuple[str, ...]) -> None:
 
 def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class ControllerFailure(GraspsimError, RuntimeError):
+    """A controller misbehaved in a run: it raised, returned a non-finite or non-scalar command, or
+    exceeded the run's time limit. The run is recorded as failed with ``reason``; a sweep goes on."""
+
+    def __init__(self, controller: str, reason: str, *, status: str = "controller_error") -> None:
+        self.controller = controller
+        self.reason = reason
+        self.status = status
+        super().__init__(f"controller {controller!r} failed: {reason}")

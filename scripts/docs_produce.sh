@@ -3,9 +3,10 @@
 # command that made it in command.txt beside it. Then `python scripts/docs_results.py` renders
 # them into docs/results/generated/ and the README's headline table.
 #
-#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [bench]   (default: reproduce crosscheck)
+#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [bench]   (default: reproduce crosscheck)
 #
-# bench is opt-in: it takes long and its times mean something only on a quiet machine.
+# benchmark and bench are opt-in: they take long (the full benchmark about 45 min on 2 cores), and
+# bench's times mean something only on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-disable}
@@ -27,11 +28,18 @@ for target in "${targets[@]}"; do
       "${cmd[@]}" > docs/results/crosscheck/results.json
       echo "${cmd[*]}" > docs/results/crosscheck/command.txt
       ;;
+    benchmark)
+      cmd=(graspsim benchmark --out out/benchmark)
+      "${cmd[@]}"
+      mkdir -p docs/results/benchmark
+      cp out/benchmark/scorecard.json out/benchmark/scorecard.md out/benchmark/scorecard.png docs/results/benchmark/
+      echo "${cmd[*]}" > docs/results/benchmark/command.txt
+      ;;
     bench)
       cmd=(graspsim bench --out docs)
       "${cmd[@]}"
       echo "${cmd[*]}" > docs/bench.command.txt
       ;;
-    *) echo "unknown target: $target (allowed: reproduce, crosscheck, bench)" >&2; exit 2 ;;
+    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, bench)" >&2; exit 2 ;;
   esac
 done

@@ -180,7 +180,9 @@ def test_every_command_has_a_description_and_an_example_that_parses():
 
     parser, subs = _subparsers()
     assert "graspsim map" in parser.epilog and parser.description
-    assert len(subs) == 10
+    from graspsim.cli import COMMANDS
+
+    assert sorted(subs) == sorted(c.replace("_", "-") for c in COMMANDS)
     for name, sub in subs.items():
         assert sub.description and sub.description.strip(), name
         assert sub.epilog and f"graspsim {name}" in sub.epilog, name

@@ -107,7 +107,8 @@ _REGISTRY: dict[str, Callable[..., Controller]] = {}
 
 
 def register(name: str):
-    """Class decorator: make a controller constructible by name."""
+    """Class decorator: make a controller constructible by name (the built-ins use it; an installed
+    package registers names through the entry-point group of :mod:`.plugins` instead)."""
 
     def deco(cls):
         cls.name = name
@@ -117,18 +118,53 @@ def register(name: str):
     return deco
 
 
-def available() -> tuple[str, ...]:
-    """Names of every registered controller."""
+def builtins() -> tuple[str, ...]:
+    """Names of the controllers of this package."""
     _load_all()
     return tuple(sorted(_REGISTRY))
 
 
-def controller_class(name: str) -> Callable[..., Controller]:
-    """The registered class of controller ``name``."""
+def is_builtin(name: str) -> bool:
+    return name in builtins()
+
+
+def available() -> tuple[str, ...]:
+    """Names of every registered controller: the built-ins, then the installed entry points
+    (:data:`.plugins.ENTRY_POINT_GROUP`) whose names no built-in takes."""
+    from graspsim.controllers.core import plugins
+
+    own = builtins()
+    return own + tuple(sorted(n for n in plugins.entry_points() if n not in own))
+
+
+def allowed_names() -> str:
+    """What a controller name may be, for messages."""
+    from graspsim.controllers.core.plugins import IMPORT_PATH
+
+    return "allowed: one of " + ", ".join(available()) + f", or an import path {IMPORT_PATH}"
+
+
+def controller_class(name: str, field: str = "controller") -> Callable[..., Controller]:
+    """The class of controller ``name``: a built-in, an entry point or an import path
+    ``package.module:ClassName`` (:mod:`.plugins`); ConfigError naming ``field`` otherwise."""
+    from graspsim.controllers.core import plugins
+
     _load_all()
-    if name not in _REGISTRY:
-        raise ConfigError("controller", name, "allowed: one of " + ", ".join(sorted(_REGISTRY)))
-    return _REGISTRY[name]
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    if not isinstance(name, str) or not name:
+        raise ConfigError(field, name, allowed_names())
+    try:
+        return plugins.load(name, field)
+    except KeyError:
+        raise ConfigError(field, name, allowed_names()) from None
+
+
+def origin(name: str) -> str:
+    """Where controller ``name`` comes from: ``built-in``, an entry point, or an import path."""
+    from graspsim.controllers.core import plugins
+
+    return "built-in" if is_builtin(name) else plugins.origin(name)
 
 
 def make(name: str, **options: Any) -> Controller:
@@ -136,16 +172,30 @@ def make(name: str, **options: Any) -> Controller:
 
     Options may use the dotted names of :mod:`graspsim.controllers.core.options` for the fields
     of a dataclass parameter: ``make("mpc", **{"ekf.position_std": 1e-4})``. An unknown
-    option raises :class:`ConfigError`.
+    option raises :class:`ConfigError`. An external controller (:mod:`.plugins`) comes inside
+    its guard, :class:`~graspsim.controllers.core.plugins.GuardedController`.
     """
     from graspsim.controllers.core.options import constructor_kwargs
 
     cls = controller_class(name)
-    return cls(**constructor_kwargs(cls, options))
+    if name in _REGISTRY:
+        return cls(**constructor_kwargs(cls, options))
+    from graspsim.controllers.core.plugins import GuardedController
+
+    try:
+        inner = cls(**constructor_kwargs(cls, options, name=name))
+    except (ConfigError, TypeError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{name} options", dict(options), f"allowed: options its constructor takes ({exc})") from None
+    return GuardedController(inner, name)
 
 
 def _load_all() -> None:
     """Import every module of :mod:`graspsim.controllers`, so that each registers its names."""
+    global _LOADED
+    if _LOADED:
+        return
     import importlib
     import pkgutil
 
@@ -153,3 +203,7 @@ def _load_all() -> None:
 
     for mod in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
         importlib.import_module(mod.name)
+    _LOADED = True
+
+
+_LOADED = False

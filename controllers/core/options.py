@@ -312,20 +312,21 @@ def check(name: str, options: Mapping[str, Any], *, where: str) -> None:
         raise ConfigError(f"{where}: {field}", exc.value, exc.allowed) from None
 
 
-def constructor_kwargs(cls, options: Mapping[str, Any]) -> dict[str, Any]:
+def constructor_kwargs(cls, options: Mapping[str, Any], *, name: str | None = None) -> dict[str, Any]:
     """Constructor keywords of ``cls`` from options that may hold dotted names.
 
     ``{"ekf.position_std": 1e-4, "applied_horizon": 0.1}`` gives ``ekf=replace(default EKFSettings,
     position_std=1e-4)``; a dataclass given whole (``ekf=EKFSettings(...)``) is the base its dotted
     fields replace. An unknown name raises :class:`ConfigError`.
     """
-    params = {name: (tp, default) for name, tp, default in _params(cls)}
+    who = name or getattr(cls, "name", cls.__name__)
+    params = {p: (tp, default) for p, tp, default in _params(cls)}
     plain: dict[str, Any] = {}
     nested: dict[str, dict[str, Any]] = {}
     for key, value in options.items():
         head, dot, rest = key.partition(".")
         if head not in params:
-            raise ConfigError(f"{cls.name} option", key, "allowed: " + ", ".join(options_of(cls)))
+            raise ConfigError(f"{who} option", key, "allowed: " + ", ".join(options_of(cls)))
         if dot:
             nested.setdefault(head, {})[rest] = value
         else:
@@ -334,12 +335,12 @@ def constructor_kwargs(cls, options: Mapping[str, Any]) -> dict[str, Any]:
         tp, default = params[head]
         inner, _ = _optional(tp)
         if not _is_dataclass_type(inner):
-            raise ConfigError(f"{cls.name} option", f"{head}.{next(iter(fields))}",
+            raise ConfigError(f"{who} option", f"{head}.{next(iter(fields))}",
                               "allowed: " + ", ".join(options_of(cls)))
         base = plain.get(head)
         if base is None:
             base = default if isinstance(default, inner) else inner()
-        plain[head] = _replace(base, fields, f"{cls.name} option {head}")
+        plain[head] = _replace(base, fields, f"{who} option {head}")
     return plain
 
 

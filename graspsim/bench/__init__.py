@@ -12,7 +12,14 @@ from pathlib import Path
 from typing import Any
 
 from graspsim.bench.memory import MEMORY_SAMPLE_S, command_cost, measure_command, tree_memory
-from graspsim.bench.runs import adaptive_runs, batch_rates, controller_runs, mujoco_step_floor, tissue_runs
+from graspsim.bench.runs import (
+    adaptive_runs,
+    batch_rates,
+    controller_runs,
+    mujoco_step_floor,
+    protocol_runs,
+    tissue_runs,
+)
 from graspsim.bench.solves import do_mpc_comparison, mpc_learning_solves, mpc_rti_solves, mpc_solves, rti_qp_variants
 from graspsim.bench.timing import FEEDBACK, QUICK_REFERENCE, BenchFailed, machine
 from graspsim.experiments.outputs import versions
@@ -34,6 +41,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out["python_callback_over_native"] = {
         k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
     out.update(tissue_runs(scenario, repeats=repeats))
+    out.update(protocol_runs(scenario, repeats=repeats))
     out.update(adaptive_runs(scenario, repeats=repeats))
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
@@ -85,6 +93,7 @@ REQUIRED_KEYS = ("ode_run_s", "python_loop_run_s", "mujoco_run_s", "mujoco_pytho
 __all__ = [
     "COMMANDS", "FEEDBACK", "MEMORY_SAMPLE_S", "QUICK_REFERENCE", "REQUIRED_KEYS", "BenchFailed", "adaptive_runs",
     "batch_rates", "bench", "command_cost", "controller_runs", "do_mpc_comparison", "machine", "measure_command",
-    "mpc_learning_solves", "mpc_rti_solves", "mpc_solves", "mujoco_step_floor", "rti_qp_variants", "tissue_runs",
+    "mpc_learning_solves", "mpc_rti_solves", "mpc_solves", "mujoco_step_floor", "protocol_runs", "rti_qp_variants",
+    "tissue_runs",
     "tree_memory",
 ]

@@ -117,3 +117,38 @@ def batch_rates(scenario: Scenario, *, n_seeds: int, workers=(1, 2)) -> dict[str
         rates[str(w)] = len(FEEDBACK) * n_seeds / seconds
     eff = rates[str(workers[-1])] / (workers[-1] * rates[str(workers[0])]) if len(workers) > 1 else 1.0
     return {"batch_runs_per_s": rates, "batch_scaling_efficiency": eff, "batch_seeds": n_seeds}
+
+
+class _ProtocolFeedforward:
+    """The feedforward behind the public protocol (``act(t, y)``): what an external controller costs."""
+
+    def reset(self, scenario) -> None:
+        self.inner = make("feedforward")
+        self.inner.reset(scenario)
+        self.dt = scenario.conventions.sample_period
+
+    def act(self, t, y):
+        return self.inner.act(int(round(t / self.dt)), t, y)
+
+
+class _ProtocolCompiled(_ProtocolFeedforward):
+    """The same, giving the compiled law of a built-in kind (the fast path)."""
+
+    has_compiled = True
+
+    def compiled(self, t, y):
+        return self.inner.compiled(int(round(t / self.dt)), t, y)
+
+
+def protocol_runs(scenario: Scenario, *, repeats: int) -> dict[str, Any]:
+    """Seconds per ODE run of an external controller, both ways of the protocol: ``act(t, y)`` at every
+    sample in the Python loop, or a compiled law of a built-in kind in the compiled loop (the same
+    feedforward forces either way, inside the guard of :mod:`graspsim.controllers.core.plugins`)."""
+    from graspsim.controllers.core.plugins import GuardedController
+
+    sc = scenario.with_noise(5.0, 5.0, seed=0)
+    act = _median_time(lambda: run(GuardedController(_ProtocolFeedforward(), "protocol-act"), sc), repeats,
+                       "protocol act(t, y) on ode")
+    comp = _median_time(lambda: run(GuardedController(_ProtocolCompiled(), "protocol-compiled"), sc), 4 * repeats,
+                        "protocol compiled law on ode")
+    return {"protocol_run_s": {"act": act, "compiled": comp}, "protocol_act_over_compiled": act / comp}

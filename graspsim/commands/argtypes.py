@@ -47,6 +47,14 @@ def positive_int(text: str) -> int:
     return value
 
 
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    value = number(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: a number > 0")
+    return value
+
+
 def values(axis: grammar.Axis):
     """argparse type: the values of ``axis`` in any form of :mod:`graspsim.experiments.grammar`."""
 

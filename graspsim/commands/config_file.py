@@ -30,7 +30,7 @@ def controller_tables(args: argparse.Namespace) -> dict[str, dict]:
     """The validated options of each ``[controller.NAME]`` table of ``--config`` (typed, dotted names)."""
     if getattr(args, "config", None) is None:
         return {}
-    from graspsim.controllers import available
+    from graspsim.controllers.core.base import controller_class
     from graspsim.controllers.core.options import flatten, parse
 
     data = load_config(args.config).get(CONTROLLER_TABLE, {})
@@ -38,8 +38,7 @@ def controller_tables(args: argparse.Namespace) -> dict[str, dict]:
         raise ConfigError(f"--config [{CONTROLLER_TABLE}]", data, "allowed: tables [controller.NAME] of options")
     out = {}
     for name, table in data.items():
-        if name not in available():
-            raise ConfigError(f"--config [{CONTROLLER_TABLE}.NAME]", name, "allowed: one of " + ", ".join(available()))
+        controller_class(name, f"--config [{CONTROLLER_TABLE}.NAME]")
         if not isinstance(table, dict):
             raise ConfigError(f"--config [{CONTROLLER_TABLE}]", name, "allowed: a table [controller.NAME] of options")
         out[name] = parse(name, flatten(table), where=f"--config [{CONTROLLER_TABLE}.{name}]", text=False)

@@ -21,6 +21,7 @@ from graspsim.commands.sweeping import (
     check_backend,
     check_size,
     controllers_from_args,
+    failure_status,
     run_sweep,
     seed_range,
 )
@@ -84,7 +85,7 @@ def main(args) -> int:
         })
         write_map_figures(tmp, result, names, inputs, outputs)
     print_map(result, names, inputs, outputs, args.out)
-    return 0
+    return failure_status([rows], args.out)
 
 
 def summarize_map(rows, names, inputs, outputs) -> dict:

@@ -22,6 +22,7 @@ from graspsim.commands.sweeping import (
     check_backend,
     check_size,
     controllers_from_args,
+    failure_status,
     run_sweep,
     seed_range,
 )
@@ -97,7 +98,7 @@ def main(args) -> int:
         })
         write_figures(tmp, result, names, a_scales, b_scales)
     print_mismatch(result, names, a_scales, b_scales, args.out)
-    return 0
+    return failure_status(tables, args.out)
 
 
 def map_axes(args, scenario):

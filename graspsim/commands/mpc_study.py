@@ -20,6 +20,7 @@ from graspsim.commands.sweeping import (
     add_sweep_options,
     check_backend,
     check_size,
+    failure_status,
     run_sweep,
     seed_range,
 )
@@ -140,4 +141,4 @@ def main(args) -> int:
                   + f" -> smallest t_a {'better' if c['smallest_ta_better'] else 'worse'} (p = {c['p_value']:.3g})")
     print(f"wrote {args.out}/ results.csv, results.json, mpc_study_*.png"
           + (f"; recording {args.rerun}" if args.rerun else "") + f" ({time.perf_counter() - t_start:.0f} s)")
-    return 0
+    return failure_status([rows], args.out)

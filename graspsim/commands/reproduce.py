@@ -24,6 +24,7 @@ from graspsim.commands.sweeping import (
     check_backend,
     check_size,
     controllers_from_args,
+    failure_status,
     run_sweep,
     seed_range,
 )
@@ -146,4 +147,4 @@ def main(args) -> int:
     print(f"wrote {args.out}/ results.csv, results.json, table.txt, fig2-fig6 PNGs"
           + (f"; recording {args.rerun}" if args.rerun else "")
           + f" ({time.perf_counter() - t_start:.0f} s)")
-    return 0
+    return failure_status(tables, args.out)

@@ -31,7 +31,8 @@ def add_parser(sub):
     p = sub.add_parser("run", help="run one controller on one backend and print J (Eq. 4)",
                        description=description(__doc__), epilog=example(EXAMPLE))
     p.add_argument("--controller", default="feedforward",
-                   help="controller name (see --list), optionally with options: mpc@applied_horizon=0.01")
+                   help="controller name (see --list) or import path package.module:Class, optionally with options: "
+                        "mpc@applied_horizon=0.01")
     add_set_option(p)
     p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
     add_noise_options(p)
@@ -95,6 +96,7 @@ def write_trajectory(path: Path, r) -> None:
 
 def main(args) -> int:
     from graspsim.controllers import available
+    from graspsim.controllers.core.base import controller_class
     from graspsim.errors import ConfigError
     from graspsim.experiments.grammar import parse_spec
     from graspsim.experiments.specs import check_controllers
@@ -105,8 +107,7 @@ def main(args) -> int:
         print("\n".join(available()))
         return 0
     name = args.controller.partition("@")[0].strip()
-    if name not in available():
-        raise ConfigError("--controller", name, "allowed: one of " + ", ".join(available()))
+    controller_class(name, "--controller")  # a built-in, an entry point, or an import path that imports
     if args.list_options:
         print_options(name)
         return 0

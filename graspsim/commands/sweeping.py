@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from graspsim.commands.argtypes import natural, positive_int
+from graspsim.commands.argtypes import natural, positive_float, positive_int
 from graspsim.errors import ConfigError
 
 DEFAULT_CONTROLLERS = ("pid", "fldb", "olopt", "mpc")
@@ -44,8 +44,35 @@ def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
                                        'needs pip install "graspsim[dask]")')
     p.add_argument("--seeds-per-task", type=positive_int,
                    help="seeds per task (default: sized to about 3 s of work per task)")
+    add_time_limit_option(p)
     add_max_runs_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def add_time_limit_option(p, default: float | None = None) -> None:
+    shown = "none" if default is None else f"{default:g}"
+    p.add_argument("--time-limit", type=positive_float, default=default, metavar="SECONDS",
+                   help="wall seconds a run may take; a run over it is recorded as failed (status time_limit) "
+                        f"and the others go on (default {shown})")
+
+
+def failure_status(tables, out=None) -> int:
+    """1 (and one line per failed run on stderr) if a controller misbehaved in some run of ``tables``
+    (:data:`graspsim.experiments.runs.FAILURES`: raised, returned NaN or a wrong shape, ran over its
+    time limit), else 0. The other runs are complete and written."""
+    from graspsim.experiments.runs import FAILURES
+
+    failed = [r for rows in tables for r in rows if r["status"] in FAILURES]
+    if not failed:
+        return 0
+    print(f"graspsim: {len(failed)} run(s) failed; the other runs are complete"
+          + (f" and written to {out}" if out is not None else "") + ":", file=sys.stderr)
+    for r in failed[:20]:
+        print(f"  {r['controller']} at ({r['input_noise']:g} %, {r['output_noise']:g} %) seed {r['seed']}: "
+              f"{r['status']}: {r['message']}", file=sys.stderr)
+    if len(failed) > 20:
+        print(f"  ... and {len(failed) - 20} more", file=sys.stderr)
+    return 1
 
 
 def seed_range(args) -> tuple[int, ...]:
@@ -129,10 +156,12 @@ def print_plan(description: str, n_runs: int, n_done: int, cpu_s: float, workers
 def run_sweep(args, plans, config: dict, description: str):
     """Check the size, open ``--out``'s store for ``config``, print the plan, run ``plans`` there;
     return (report, [table per plan])."""
+    from dataclasses import replace
+
     from graspsim.experiments.plan import estimated_seconds
     from graspsim.experiments.sweep import execute, table
 
-    plans = list(plans)
+    plans = [replace(p, time_limit=args.time_limit) if getattr(args, "time_limit", None) else p for p in plans]
     keys = {k for p in plans for k in p.keys()}
     check_size(len(keys), args)
     store = open_sweep(args, config)
@@ -142,7 +171,9 @@ def run_sweep(args, plans, config: dict, description: str):
         store.close()
         raise
     try:
-        n_done = len(store.done_keys() & keys)
+        from graspsim.experiments.runs import FAILURES
+
+        n_done = len(store.done_keys(retry=FAILURES) & keys)
         cpu = estimated_seconds(plans) * (len(keys) - n_done) / max(len(keys), 1)
         print_plan(description, len(keys), n_done, cpu, executor.describe().get("workers", 1))
         report = execute(plans, store, executor, progress=not args.no_progress, description=description)

@@ -22,7 +22,8 @@ condition (``graspsim run --input-noise``) takes exactly one value (:func:`parse
 
 Controllers: spec lists
 -----------------------
-A controller spec is ``NAME`` or ``NAME@KEY=VALUE@KEY=VALUE...``: the registry name, then
+A controller spec is ``NAME`` or ``NAME@KEY=VALUE@KEY=VALUE...``: the registry name (or an
+import path ``package.module:ClassName``, :mod:`graspsim.controllers.core.plugins`), then
 options of its constructor (``mpc@applied_horizon=0.01``). Two keys are reserved:
 ``@label=TEXT`` names the spec in tables (default: the text as written), and
 ``@model=truth`` gives the controller the plant's tissue instead of the scenario's model (a
@@ -182,13 +183,12 @@ def parse_spec(text: str, *, base: Mapping[str, Mapping[str, Any]] | None = None
     is built once (:func:`graspsim.controllers.core.options.parse`). The label is ``label=``'s, else
     the text as written (``mpc@applied_horizon=0.01``), else the name.
     """
-    from graspsim.controllers import available
+    from graspsim.controllers.core.base import controller_class
     from graspsim.controllers.core.options import LABEL, parse
 
     text = text.strip()
     name, *pairs = [p.strip() for p in text.split("@")]
-    if name not in available():
-        raise ConfigError(field, name, "allowed: one of " + ", ".join(available()))
+    controller_class(name, field)  # a built-in, an entry point, or an import path that imports
     label = ""
     model = MODEL_BELIEF
     raw: dict[str, str] = {}

@@ -10,6 +10,7 @@ and :func:`code_version` (:func:`graspsim.experiments.store.run_key`).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Any, Iterator, Sequence
 
@@ -32,8 +33,15 @@ MPC's is for t_p = t_a = 1 s and scales with t_p / t_a). mpc-robust: ~3 CPU-s pe
 task is one seed and a kill loses one run."""
 
 
+_EXTERNAL_FACTOR = 40.0
+"""Rough cost of a run of an external controller relative to a PID run: ``act(t, y)`` called from
+Python at every sample (``graspsim bench``: protocol_act_over_compiled)."""
+
+
 def _controller_factor(spec: "ControllerSpec") -> float:
-    f = _CONTROLLER_FACTOR.get(spec.name, 1.0)
+    from graspsim.controllers.core.base import is_builtin
+
+    f = _CONTROLLER_FACTOR.get(spec.name, 1.0 if is_builtin(spec.name) else _EXTERNAL_FACTOR)
     if spec.name in ("mpc", "mpc_fast", "mpc-adaptive", "mpc-robust", "mpc-robust-adaptive"):
         from graspsim.controllers.core.options import controller_options
 
@@ -80,6 +88,10 @@ class Task:
     seeds: tuple[int, ...]
     keys: tuple[str, ...]
     """The run key of each seed (:func:`graspsim.experiments.store.run_key`)."""
+    time_limit: float | None = None
+    """Seconds of wall time a run may take; None: no limit."""
+    damage_threshold: float | None = None
+    """Tissue force [N] above which a run's time is counted (None: the peak force)."""
 
 
 @dataclass(frozen=True)
@@ -95,6 +107,14 @@ class SweepPlan:
     plant_options: tuple[tuple[str, Any], ...] = ()
     seeds_per_task: int | None = None
     """Seeds per task; None sizes tasks to about :data:`TARGET_TASK_S` seconds."""
+    time_limit: float | None = None
+    """Seconds of wall time a run may take before it is recorded as failed; None: no limit. Not part
+    of a run's key (a run that finishes gives the same numbers under any limit)."""
+    damage_threshold: float | None = None
+    """Tissue force [N] above which a run's time is counted (``time_above_s``); None: the peak force.
+    Part of a run's key when given."""
+    tag: tuple[tuple[str, Any], ...] = ()
+    """Extra identity of every run (a benchmark task's name and version), part of each key."""
     _keys: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -109,6 +129,12 @@ class SweepPlan:
         object.__setattr__(self, "cells", tuple((float(a), float(b)) for a, b in self.cells))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         object.__setattr__(self, "plant_options", tuple(sorted(self.plant_options)))
+        object.__setattr__(self, "tag", tuple(sorted(self.tag)))
+        if self.time_limit is not None and not (self.time_limit > 0 and math.isfinite(self.time_limit)):
+            raise ConfigError("--time-limit", self.time_limit, "allowed: a number of seconds > 0")
+        if self.damage_threshold is not None and not (self.damage_threshold > 0
+                                                      and math.isfinite(self.damage_threshold)):
+            raise ConfigError("--damage-threshold", self.damage_threshold, "allowed: a force in N > 0")
 
     @property
     def n_runs(self) -> int:
@@ -139,8 +165,13 @@ class SweepPlan:
         k = (spec, cell, seed)
         if k not in self._keys:
             sc = self.scenario.with_noise(cell[0], cell[1], seed)
+            scenario = sc.as_dict()
+            if self.tag:
+                scenario["task"] = dict(self.tag)
+            if self.damage_threshold is not None:
+                scenario["damage_threshold"] = float(self.damage_threshold)
             self._keys[k] = run_key(
-                scenario=sc.as_dict(),
+                scenario=scenario,
                 controller=spec.identity(),
                 backend=self.backend,
                 plant_options=dict(self.plant_options),
@@ -194,6 +225,8 @@ class SweepPlan:
                             output_noise=cell[1],
                             seeds=tuple(s for s, _ in part),
                             keys=tuple(k for _, k in part),
+                            time_limit=self.time_limit,
+                            damage_threshold=self.damage_threshold,
                         )
                     )
         return out

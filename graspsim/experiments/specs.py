@@ -65,8 +65,15 @@ class ControllerSpec:
                 **({"model": self.model} if self.knows_truth else {})}
 
     def identity(self) -> dict[str, Any]:
-        """What determines the numbers (the label does not)."""
+        """What determines the numbers (the label does not): for an external controller also the
+        digest of its module's source, so that an edited controller is another configuration."""
         out = {"name": self.name, "options": dict(self.options)}
+        from graspsim.controllers.core.base import controller_class, is_builtin
+
+        if not is_builtin(self.name):
+            from graspsim.controllers.core.plugins import source_digest
+
+            out["source"] = source_digest(controller_class(self.name))
         if self.knows_truth:  # a belief run's key has no model entry
             out["model"] = self.model
         return out
@@ -80,12 +87,10 @@ def check_controllers(specs: Sequence[ControllerSpec], field: str = "--controlle
     interval that is not a whole multiple of the sample period), so a sweep refuses it
     before any run instead of failing in a worker.
     """
-    from graspsim.controllers import available
+    from graspsim.controllers.core.base import controller_class
 
-    have = available()
     for s in specs:
-        if s.name not in have:
-            raise ConfigError(field, s.name, "allowed: one of " + ", ".join(have))
+        controller_class(s.name, field)  # a built-in, an entry point, or an import path that imports
     if scenario is not None:
         for s in specs:
             try:

@@ -39,14 +39,18 @@ RECORD_FIELDS: tuple[tuple[str, str], ...] = (
     ("seed", "INTEGER NOT NULL"),
     ("status", "TEXT NOT NULL"),
     *((f"J_{conv}" if part == "total" else f"J_{conv}_{part}", "REAL") for conv in CONVENTIONS for part in COST_PARTS),
+    ("peak_force_N", "REAL"),
+    ("time_above_s", "REAL"),
     ("wall_time_s", "REAL"),
+    ("cpu_time_s", "REAL"),
     ("n_solves", "INTEGER"),
     ("solve_median_s", "REAL"),
     ("solve_max_s", "REAL"),
     ("message", "TEXT"),
 )
 """Columns of a result row, in order: identity, status, J and its parts under both
-state conventions (Eq. 4; ``measured`` is the paper's), run and solver wall times."""
+state conventions (Eq. 4; ``measured`` is the paper's), the safety figures (the peak tissue
+force and the time above the damage threshold), run wall and CPU times and solver wall times."""
 
 FIELD_NAMES = tuple(name for name, _ in RECORD_FIELDS)
 
@@ -222,9 +226,12 @@ class ResultStore:
         return len(rows)
 
     # -- reading -------------------------------------------------------------------------
-    def done_keys(self) -> set[str]:
-        """Keys of every row already stored."""
-        return {k for (k,) in self._db.execute("SELECT key FROM runs")}
+    def done_keys(self, retry: Sequence[str] = ()) -> set[str]:
+        """Keys of every row already stored, but for rows whose status is in ``retry``."""
+        if not retry:
+            return {k for (k,) in self._db.execute("SELECT key FROM runs")}
+        marks = ", ".join("?" for _ in retry)
+        return {k for (k,) in self._db.execute(f"SELECT key FROM runs WHERE status NOT IN ({marks})", tuple(retry))}
 
     def count(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
@@ -279,7 +286,7 @@ def _py_value(name: str, v):
 
 CSV_FIELDS = (
     tuple(n for n in FIELD_NAMES
-          if n not in ("key", "wall_time_s", "n_solves", "solve_median_s", "solve_max_s", "message"))
+          if n not in ("key", "wall_time_s", "cpu_time_s", "n_solves", "solve_median_s", "solve_max_s", "message"))
     + ("key",)
 )
 """Columns of results.csv: deterministic ones only (no wall times), so the same

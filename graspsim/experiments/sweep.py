@@ -26,6 +26,7 @@ from graspsim.experiments.executors import DaskExecutor, LocalExecutor, make_exe
 from graspsim.experiments.grammar import parse_controllers, parse_spec, split_specs
 from graspsim.experiments.plan import TARGET_TASK_S, SweepPlan, Task, code_version, estimated_seconds, run_seconds
 from graspsim.experiments.runs import (
+    FAILURES,
     STATUS_DIVERGED,
     STATUS_OK,
     STATUS_SOLVER,
@@ -109,12 +110,13 @@ def execute(
 ) -> SweepReport:
     """Run the runs of ``plans`` that are not in ``store``; commit each task's rows as it finishes.
 
-    Several plans run as one task graph (runs they share run once).
+    Several plans run as one task graph (runs they share run once). A run recorded as a failure of
+    its controller (:data:`~graspsim.experiments.runs.FAILURES`) is run again.
     """
     t0 = time.perf_counter()
     plans = [plans] if isinstance(plans, SweepPlan) else list(plans)
     executor = executor or LocalExecutor(1)
-    done = store.done_keys()
+    done = store.done_keys(retry=FAILURES)  # a misbehaving controller's failed runs are tried again
     n_total = len({k for p in plans for k in p.keys()})
     n_before = len(done & {k for p in plans for k in p.keys()})
     tasks = [t for p in plans for t in p.tasks(done)]

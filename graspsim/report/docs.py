@@ -406,14 +406,48 @@ def parameters_page() -> str:
     return "\n".join(out) + "\n"
 
 
-def controllers_page() -> str:
-    """Every registered controller: its name, its module and the first line of its docstring."""
-    from graspsim.controllers.core.base import available, controller_class
+def leaderboard_page(card: Mapping[str, Any] | None, command: str, source: str) -> str:
+    """The built-ins' scorecard: one table per task (coverage, J/best, worst cell, wins, failures, safety, CPU)."""
+    if card is None:
+        return _missing(source, command)
+    from graspsim.benchmark.render import COLUMNS, task_rows
 
-    lines = [("*Generated from the controller registry (`graspsim.controllers.available()`) by "
+    controllers = card["controllers"]
+    lines = [_made_by(command, source),
+             f"Backend {card['backend']}, damage threshold {card['damage_threshold_N']:g} N"
+             f"{', quick sizes' if card.get('quick') else ''}; {card['sweep']['n_runs']} runs. "
+             "Coverage: cells where the controller is the best or within 10 % of the best by the one-sided "
+             "paired Wilcoxon test (alpha 0.05); J/best: the geometric mean over the cells of its mean J over "
+             "the cell's best.", ""]
+    for t in card["tasks"]:
+        lines += [f"### {t['task']} (version {t['version']})", "",
+                  f"{t['summary']}; {t['size']}, paired by {'patient' if t['pairing'] == 'unit' else 'seed'}.", "",
+                  "| " + " | ".join(COLUMNS) + " |", "|" + "|".join("---" for _ in COLUMNS) + "|"]
+        lines += ["| " + " | ".join(row) + " |" for row in task_rows(t, controllers)]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def protocol_speed_page(bench: Mapping[str, Any] | None, command: str, source: str) -> str:
+    """Seconds per 20-s run of an external controller by ``act(t, y)`` and by a compiled law."""
+    speeds = (bench or {}).get("protocol_run_s")
+    if not speeds:
+        return _missing(source, command)
+    ratio_ = (bench or {}).get("protocol_act_over_compiled")
+    return (_made_by(command, source) + "\n| way | seconds per 20-s run (200,000 samples) |\n|---|---|\n"
+            f"| `act(t, y)` at every sample (Python loop) | {fmt(speeds['act'])} |\n"
+            f"| a compiled law of a built-in kind (compiled loop) | {fmt(speeds['compiled'])} |\n\n"
+            f"The compiled law is {fmt(ratio_)} times faster.\n")
+
+
+def controllers_page() -> str:
+    """Every built-in controller: its name, its module and the first line of its docstring."""
+    from graspsim.controllers.core.base import builtins, controller_class
+
+    lines = [("*Generated from the controller registry (`graspsim.controllers.core.base.builtins()`) by "
              "`python scripts/docs_results.py`.*"), "",
              "| name | module | what it is |", "|---|---|---|"]
-    for name in available():
+    for name in builtins():
         cls = controller_class(name)
         doc = (cls.__doc__ or "").strip().splitlines()
         lines.append(f"| `{name}` | `{cls.__module__}` | {_plain(doc[0] if doc else '').replace('|', '/')} |")
@@ -451,6 +485,12 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     elif bench and isinstance(bench.get("command_line"), str):
         bench_cmd = bench["command_line"]
     outputs[out_dir / "bench.md"] = bench_page(bench, bench_cmd, "docs/bench.json").encode()
+    outputs[out_dir / "protocol_speed.md"] = protocol_speed_page(bench, bench_cmd, "docs/bench.json").encode()
+
+    lb_dir = docs / "results" / "benchmark"
+    card = _read_json(lb_dir / "scorecard.json")
+    outputs[out_dir / "leaderboard.md"] = leaderboard_page(
+        card, command_of(card, lb_dir, "graspsim benchmark"), "docs/results/benchmark/scorecard.json").encode()
 
     outputs[out_dir / "parameters.md"] = parameters_page().encode()
     outputs[out_dir / "controllers.md"] = controllers_page().encode()

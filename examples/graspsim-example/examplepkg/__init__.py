@@ -1,0 +1,1 @@
+"""An example controller package for graspsim (see ``controller.py``)."""
