@@ -4,8 +4,9 @@ A stored result or a compiled loop is valid only for the source that made it. Bo
 by :func:`digest`, a sha256 over :func:`source_files`:
 
 * every ``.py`` file of the ``graspsim`` package, walked recursively, except the parts that
-  never change a run's numbers (:data:`NOT_NUMBERS`: the command line, the benchmark, the
-  figures, the analysis of finished results, and the digest and cache machinery itself);
+  never change a run's numbers (:data:`NOT_NUMBERS`: the command line, the speed benchmark, the
+  benchmark suite, the figures, the analysis of finished results, and the digest and cache
+  machinery itself);
 * the experiment modules that define what a run is and what its record holds
   (:data:`RUN_DEFINING`), although they live beside the analysis;
 * every ``.py`` file of ``graspsim.controllers``, walked recursively (its subpackages
@@ -24,10 +25,12 @@ import importlib.util
 from functools import lru_cache
 from pathlib import Path
 
-NOT_NUMBERS = ("cli.py", "__main__.py", "sourcedigest.py", "jitcache.py", "commands", "bench", "viz",
+NOT_NUMBERS = ("cli.py", "__main__.py", "sourcedigest.py", "jitcache.py", "commands", "bench", "benchmark", "viz",
                "experiments", "report")
 """Files and folders of ``graspsim/`` that never change a run's numbers (top-level names): the command line,
-the benchmark, figures and recordings, the docs' renderer, and the experiments but for :data:`RUN_DEFINING`."""
+the speed benchmark, the benchmark suite's tasks and scorecard (a run's key holds its whole scenario and its
+task's name and version), figures and recordings, the docs' renderer, and the experiments but for
+:data:`RUN_DEFINING`."""
 
 RUN_DEFINING = ("experiments/specs.py", "experiments/plan.py", "experiments/runs.py", "experiments/store.py")
 """Modules under a :data:`NOT_NUMBERS` folder that decide a run or its stored record."""

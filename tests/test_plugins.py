@@ -213,13 +213,13 @@ def test_the_example_controller_is_benchmarked_beside_the_builtins(installed_exa
     paper = card["tasks"][0]
     assert card["controllers"] == ["pid", "fldb", "example-pd"]
     assert set(paper["per_controller"]) == {"pid", "fldb", "example-pd"}
-    assert paper["n_runs"] == 3 * 4 * 2
+    assert paper["n_runs"] == 3 * 4 * 1
     assert "example-pd" in proc.stdout and (out / "scorecard.md").exists() and (out / "scorecard.png").exists()
     # a second controller in the same folder: the built-ins' runs are reused, only its own run
     proc = _cli(args + ["--controller", "examplepkg.controller:PDFeedforward@kp=500"], env=env)
     assert proc.returncode == 0, proc.stderr
     card = json.loads((out / "scorecard.json").read_text())
-    assert card["sweep"]["resumed_from"] == 2 * 4 * 2 and card["sweep"]["n_runs"] == 3 * 4 * 2
+    assert card["sweep"]["resumed_from"] == 2 * 4 * 1 and card["sweep"]["n_runs"] == 3 * 4 * 1
 
 
 def test_a_controller_that_fails_on_one_task_leaves_the_scorecard_complete(tmp_path):

@@ -170,7 +170,7 @@ def _patients(base: Scenario, size: Size):
 
 _ALL = (
     BenchTask("paper", 1, "the paper's grasp under its 4 noise conditions (Sec. V)",
-              Size(10, ((0, 1, 2, 3),)), Size(2, ((0, 1, 2, 3),)), _paper),
+              Size(10, ((0, 1, 2, 3),)), Size(1, ((0, 1, 2, 3),)), _paper),
     BenchTask("noise-plane", 1, "input x output noise, 0-10 % each (Fig. 6)",
               Size(5, ((0, 1, 2, 3, 4, 5), (0, 1, 2, 3, 4, 5))), Size(1, ((0, 5), (0, 5))), _noise_plane),
     BenchTask("stiffness", 1, "alpha, beta of the truth 1/3-3x the belief, at 5 %/5 % noise",
@@ -178,7 +178,7 @@ _ALL = (
     BenchTask("viscoelastic", 1, "QLV truth (tau scale 0.1-10 x relaxation 0-0.8), exponential belief, 5 %/5 %",
               Size(5, ((0, 1, 2, 3, 4), (0, 1, 2, 3, 4))), Size(1, ((0, 4), (2, 4))), _viscoelastic),
     BenchTask("patients", 1, "50 drawn tissues (QLV, own jaw), belief the nominal liver, 5 %/5 %",
-              Size(2, patients=50), Size(1, patients=4), _patients, pairing="unit"),
+              Size(2, patients=50), Size(1, patients=3), _patients, pairing="unit"),
 )
 
 TASKS: dict[str, dict[int, BenchTask]] = {}

@@ -48,7 +48,7 @@ def add_parser(sub):
                    help=f"tissue force counted as risking damage, in N (default {DEFAULT_DAMAGE_THRESHOLD:g}: the "
                         "paper's full scale)")
     p.add_argument("--patients", type=int, metavar="N", help="patients of the population in the patients task "
-                                                              "(default 50; quick: the first 4)")
+                                                              "(default 50; quick: the first 3)")
     p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
     p.add_argument("--out", type=Path, default=Path("out/benchmark"),
                    help="output folder; holds the result store (default out/benchmark)")
