@@ -32,7 +32,7 @@ for target in "${targets[@]}"; do
       cmd=(graspsim benchmark --out out/benchmark)
       "${cmd[@]}"
       mkdir -p docs/results/benchmark
-      cp out/benchmark/scorecard.json out/benchmark/scorecard.md out/benchmark/scorecard.png docs/results/benchmark/
+      cp out/benchmark/scorecard.json out/benchmark/scorecard.png docs/results/benchmark/
       echo "${cmd[*]}" > docs/results/benchmark/command.txt
       ;;
     bench)
