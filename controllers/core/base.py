@@ -182,11 +182,12 @@ def make(name: str, **options: Any) -> Controller:
         return cls(**constructor_kwargs(cls, options))
     from graspsim.controllers.core.plugins import GuardedController
 
+    kwargs = constructor_kwargs(cls, options, name=name)
     try:
-        inner = cls(**constructor_kwargs(cls, options, name=name))
-    except (ConfigError, TypeError, ValueError) as exc:
-        if isinstance(exc, ConfigError):
-            raise
+        inner = cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:  # the external class's own refusal of a value
         raise ConfigError(f"{name} options", dict(options), f"allowed: options its constructor takes ({exc})") from None
     return GuardedController(inner, name)
 

@@ -173,9 +173,7 @@ class GuardedController(Controller):
             raise self._fail(f"exceeded the time limit of {self.time_limit:g} s per run", STATUS_TIME_LIMIT)
         try:
             return fn(*args)
-        except ControllerFailure:
-            raise
-        except (GraspsimError, KeyboardInterrupt):
+        except GraspsimError:  # its own failures and graspsim's errors keep their kind
             raise
         except Exception as exc:
             raise self._fail(f"{what} raised {type(exc).__name__}: {exc}") from exc

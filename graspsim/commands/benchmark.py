@@ -62,8 +62,9 @@ def add_parser(sub):
     return p
 
 
-def specs_from_args(args):
-    """The built-in suite (``--controllers``) and the extra ``--controller`` specs, checked."""
+def specs_from_args(args, scenario):
+    """The built-in suite (``--controllers``) and the extra ``--controller`` specs, each checked
+    against ``scenario`` (options that do not fit it are refused before any run)."""
     from graspsim.benchmark import BUILTIN_SUITE
     from graspsim.commands.config_file import controller_tables
     from graspsim.experiments.grammar import parse_controllers, parse_spec
@@ -75,57 +76,34 @@ def specs_from_args(args):
         spec = parse_spec(text, base=base, field="--controller")
         if spec.label not in {s.label for s in specs}:
             specs.append(spec)
-    check_controllers(specs, "--controller")
+    check_controllers(specs, "--controller", scenario)
     return tuple(specs)
 
 
 def main(args) -> int:
     from graspsim import benchmark
     from graspsim.benchmark import render
-    from graspsim.commands.sweeping import check_size, executor_from_args, open_sweep, print_plan
-    from graspsim.errors import ConfigError
+    from graspsim.commands.sweeping import run_sweep
     from graspsim.experiments.outputs import versions
-    from graspsim.experiments.plan import code_version, estimated_seconds
-    from graspsim.experiments.runs import FAILURES
-    from graspsim.experiments.sweep import execute, table
+    from graspsim.experiments.plan import code_version
+    from graspsim.presets import Scenario
 
-    if not args.damage_threshold > 0:
-        raise ConfigError("--damage-threshold", args.damage_threshold, "allowed: a force in N > 0")
-    if args.patients is not None and args.patients < 1:
-        raise ConfigError("--patients", args.patients, "allowed: an integer >= 1 (patients of the population)")
     tasks = benchmark.parse_tasks(args.tasks)
     backend = check_backend(args.backend)
-    specs = specs_from_args(args)
+    specs = specs_from_args(args, Scenario())
+    # refuses a damage threshold <= 0 and a population of 0, before any work
     planned = benchmark.plan(tasks, specs, quick=args.quick, backend=backend, damage_threshold=args.damage_threshold,
                              patients=args.patients, seeds_per_task=args.seeds_per_task)
-    from dataclasses import replace
-
-    planned = [(t, [replace(u, plan=replace(u.plan, time_limit=args.time_limit)) for u in units])
-               for t, units in planned]
     plans = [u.plan for _, units in planned for u in units]
-    keys = {k for p in plans for k in p.keys()}
-    check_size(len(keys), args)
-    for spec in specs:  # options that do not fit the scenario, before any run
-        spec.make().check(spec.scenario_for(plans[0].scenario))
     config = {"command": "benchmark", "backend": backend, "version": code_version()}
-    store = open_sweep(args, config)
-    try:
-        executor = executor_from_args(args)
-    except BaseException:
-        store.close()
-        raise
-    try:
-        n_done = len(store.done_keys(retry=FAILURES) & keys)
-        cpu = estimated_seconds(plans) * (len(keys) - n_done) / max(len(keys), 1)
-        print_plan("benchmark", len(keys), n_done, cpu, executor.describe().get("workers", 1))
-        report = execute(plans, store, executor, progress=not args.no_progress, description="benchmark")
-        tables = [[table(u.plan, store) for u in units] for _, units in planned]
-    finally:
-        executor.close()
-        store.close()
+    report, flat = run_sweep(args, plans, config, "benchmark")
+    tables, i = [], 0
+    for _, units in planned:  # the tables of the units, task by task
+        tables.append(flat[i:i + len(units)])
+        i += len(units)
     labels = [s.label for s in specs]
     card = benchmark.build_scorecard(planned, tables, labels, damage_threshold=args.damage_threshold, quick=args.quick,
-                               backend=backend)
+                                     backend=backend)
     card["sweep"] = {"n_runs": report.n_runs, "resumed_from": report.n_done_before,
                      "wall_time_s": report.wall_time_s, **report.executor}
     card["versions"] = versions()
@@ -137,4 +115,4 @@ def main(args) -> int:
     render.print_summary(card)
     print(f"wrote {args.out}/scorecard.json, scorecard.md, scorecard.png ({report.n_ran} runs in "
           f"{report.wall_time_s:.0f} s, {report.n_done_before} reused)", file=sys.stderr)
-    return failure_status([rows for tabs in tables for rows in tabs], args.out)
+    return failure_status(flat, args.out)
