@@ -36,7 +36,7 @@ from graspsim.controllers.estimation.state_ekf import EKFSettings
 from graspsim.controllers.feedback.feedforward import sample_times
 from graspsim.controllers.mpc.model_windows import KinematicTables
 from graspsim.controllers.mpc.nominal import MPC
-from graspsim.controllers.optimal.transcription import CollocationProblem, TranscriptionOptions, problem
+from graspsim.controllers.optimal.transcription import TranscriptionOptions, problem
 from graspsim.errors import ConfigError
 
 
@@ -90,6 +90,9 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         self._weights = scenario.task_weights
         self._t_mid = np.minimum(sample_times(self._n, self._dt), self._reference.spec.t_final)
         self._model = self._belief
+        # the built structures of this run (warm and cold options): every re-plan binds one to the
+        # estimate (the weights' rho is resolved on the task, so the structure is the belief's)
+        self._cores = {}
         self._kin = KinematicTables(self._reference, self._problem, self._n_mesh, self._t_mid)
 
     # ------------------------------------------------------------------ the re-plan's model
@@ -112,12 +115,12 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         return self._joint_estimate(y)
 
     def _bound(self, model, options: TranscriptionOptions):
-        """The collocation problem on ``model``: the built structure re-bound to its values when the
-        transcription carries them as NLP parameters (``CollocationProblem.bind``), else a new build,
-        not cached (one per estimate would pile up in the transcription's cache)."""
-        if model == self._belief or hasattr(CollocationProblem, "bind"):
-            return problem(model, self._weights, self.n_intervals, options)
-        return CollocationProblem(model, self._weights, self.n_intervals, options)
+        """The collocation problem on ``model``: this run's built structure for ``options`` re-bound
+        to the model's values (``CollocationProblem.bind``: no rebuild, no cache lookup per re-plan)."""
+        core = self._cores.get(options)
+        if core is None:
+            core = self._cores[options] = problem(self._belief, self._weights, self.n_intervals, options)
+        return core if model == self._belief else core.bind(model)
 
     def _ref_window(self, k: int):
         """The reference over the horizon from sample k with u_r (Eq. 5), u_ff (Eq. 1) of the current model.
