@@ -16,7 +16,7 @@ import sys
 from graspsim.errors import ConfigError, GraspsimError
 
 COMMANDS = ("run", "controllers", "benchmark", "crosscheck", "tune_pid", "reproduce", "map", "mismatch",
-            "mpc_study", "bench", "view", "identify")
+            "mpc_study", "bench", "view", "identify", "train")
 
 
 EXAMPLES = """examples:

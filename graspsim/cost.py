@@ -13,12 +13,15 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numba.extending import register_jitable
 
 from graspsim.params import CostWeights, TissueParams
 
 
+@register_jitable
 def stage_cost(e1, e2, du, q1, q2, rho):
-    """Integrand of Eq. 4: q1 e1^2 + q2 e2^2 + rho du^2 (numpy or CasADi values)."""
+    """Integrand of Eq. 4: q1 e1^2 + q2 e2^2 + rho du^2 (numpy or CasADi values; compiled code
+    may call it too: the Gymnasium environment's reward)."""
     return q1 * e1**2 + q2 * e2**2 + rho * du**2
 
 

@@ -26,10 +26,12 @@ from functools import lru_cache
 from pathlib import Path
 
 NOT_NUMBERS = ("cli.py", "__main__.py", "sourcedigest.py", "jitcache.py", "commands", "bench", "benchmark", "viz",
-               "experiments", "report")
+               "experiments", "report", "envs", "learning", "verification.py")
 """Files and folders of ``graspsim/`` that never change a run's numbers (top-level names): the command line,
 the speed benchmark, the benchmark suite's tasks and scorecard (a run's key holds its whole scenario and its
-task's name and version), figures and recordings, the docs' renderer, and the experiments but for
+task's name and version), figures and recordings, the docs' renderer, the Gymnasium environment and
+the training of policies (a policy's run is keyed by its file's bytes), the test oracles, and the
+experiments but for
 :data:`RUN_DEFINING`."""
 
 RUN_DEFINING = ("experiments/specs.py", "experiments/plan.py", "experiments/runs.py", "experiments/store.py")

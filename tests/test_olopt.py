@@ -23,13 +23,14 @@ from hypothesis import strategies as st
 
 from graspsim.controllers import make
 from graspsim.controllers.feedback.feedforward import feedforward_force, sample_times
-from graspsim.controllers.optimal.olopt import clear_cache, pontryagin_residual, solve_open_loop, solve_pontryagin_bvp
+from graspsim.controllers.optimal.olopt import clear_cache, solve_open_loop
 from graspsim.controllers.optimal.transcription import TranscriptionOptions
 from graspsim.errors import SolverError
 from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
+from graspsim.verification import pontryagin_residual, solve_pontryagin_bvp
 
 SHORT = ReferenceSpec(hold_start=0.5, hold_end=1.5, ramp_down_end=2.0, corner_width=0.15, t_final=3.0)
 

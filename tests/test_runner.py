@@ -16,7 +16,8 @@ CONTROLLERS = ("feedforward", "fldb", "fldb-adaptive", "mpc", "mpc-adaptive", "m
 
 
 def test_every_controller_is_checked_fast_against_plain():
-    assert CONTROLLERS == available()
+    # policy needs a policy file: its compiled = plain check is tests/test_policy.py's
+    assert tuple(sorted(CONTROLLERS + ("policy",))) == available()
 
 
 @pytest.mark.parametrize("backend", ["ode", "mujoco"])

@@ -71,6 +71,9 @@ class Controller(abc.ABC):
     name: str = "controller"
     has_compiled: bool = False
     """True if :meth:`compiled` gives a law for the compiled loop."""
+    requires_options: bool = False
+    """True if the controller cannot run on its defaults (``policy`` needs a policy): commands
+    that run every controller by default leave it out."""
 
     @abc.abstractmethod
     def reset(self, scenario: "Scenario") -> None:
@@ -135,6 +138,11 @@ def available() -> tuple[str, ...]:
 
     own = builtins()
     return own + tuple(sorted(n for n in plugins.entry_points() if n not in own))
+
+
+def runnable_by_default() -> tuple[str, ...]:
+    """:func:`available` without the controllers that need options to run (``policy``)."""
+    return tuple(n for n in available() if not getattr(controller_class(n), "requires_options", False))
 
 
 def allowed_names() -> str:

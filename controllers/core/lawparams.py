@@ -157,8 +157,31 @@ class EstimatorParams(LawParams):
     estimator: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
 
+@dataclass(frozen=True, eq=False)
+class LinearPolicyParams(LawParams):
+    """``LINEAR_POLICY``: u = peak clip(w . obs + b, -1, 1), held over each control period
+    (:mod:`graspsim.controllers.policy.linear`)."""
+
+    ARRAY_FIELD: ClassVar[str] = "weights"
+    steps: float
+    """M, samples per control period."""
+    peak: float
+    """The actuator's limit [N]: the output scale and the clip."""
+    sx: float
+    """Position scale of the observation [m]."""
+    sv: float
+    """Velocity scale [m/s]."""
+    su: float
+    """Force scale [N]."""
+    n_obs: float
+    """Entries of the observation."""
+    weights: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    """(w_0..w_{n_obs-1}, b): the policy's weights and bias."""
+
+
 TABLE_AT = TableParams.at()
 PID_AT = PIDParams.at()
 FLDB_AT = FLDBParams.at()
 FLDB_TISSUE_AT = FLDBTissueParams.at()
 FLDB_ADAPTIVE_AT = FLDBAdaptiveParams.at()
+LINEAR_POLICY_AT = LinearPolicyParams.at()

@@ -22,11 +22,13 @@ from graspsim.controllers.core.lawparams import (
     FLDBAdaptiveParams,
     FLDBParams,
     FLDBTissueParams,
+    LinearPolicyParams,
     PIDParams,
     TableParams,
 )
 from graspsim.controllers.estimation.identification import ident_correct, ident_parameters, ident_predict, ident_state
 from graspsim.controllers.estimation.state_ekf import ekf_correct, ekf_n_correct, ekf_n_predict, ekf_predict
+from graspsim.controllers.policy.linear import linear_policy_law
 from graspsim.tissue import inverse_dynamics
 from graspsim.tissues import dispatch
 
@@ -47,6 +49,8 @@ TABLE_EKF_TISSUE = 6
 """TABLE_EKF with the n-state EKF of any believed tissue model (:func:`table_ekf_tissue_law`)."""
 TABLE_IDENT = 7
 """u_k = table[k, 0] while an online estimator of the state and the tissue runs: ``mpc-adaptive``."""
+LINEAR_POLICY = 8
+"""A linear policy on the observation, held over each control period (:mod:`graspsim.controllers.policy.linear`)."""
 
 
 @register_jitable(inline="always")
@@ -195,6 +199,7 @@ LAWS = {
     FLDB_TISSUE: ("FLDB_TISSUE", fldb_tissue_law, FLDBTissueParams),
     TABLE_EKF_TISSUE: ("TABLE_EKF_TISSUE", table_ekf_tissue_law, EstimatorParams),
     TABLE_IDENT: ("TABLE_IDENT", table_ident_law, EstimatorParams),
+    LINEAR_POLICY: ("LINEAR_POLICY", linear_policy_law, LinearPolicyParams),
 }
 """Every law kind :func:`evaluate` knows: (name, function, parameter record type)."""
 
@@ -232,4 +237,6 @@ def evaluate(kind, params, state, row, y1, y2):
         return table_ekf_tissue_law(params, state, row, y1, y2)
     if kind == TABLE_IDENT:
         return table_ident_law(params, state, row, y1, y2)
+    if kind == LINEAR_POLICY:
+        return linear_policy_law(params, state, row, y1, y2)
     raise ValueError(UNKNOWN_KIND)

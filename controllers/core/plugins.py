@@ -92,25 +92,30 @@ def _search_current_folder() -> None:
         sys.path.append(here)
 
 
+def import_object(path: str, field: str, what: str = IMPORT_PATH) -> Any:
+    """The object an import path ``package.module:name`` stands for (the current folder searched
+    too); ConfigError naming ``field`` if it does not import."""
+    module_name, _, attr = str(path).partition(":")
+    if not module_name or not attr:
+        raise ConfigError(field, path, f"allowed: an import path {what}")
+    _search_current_folder()
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except Exception as exc:  # ImportError, or an error while the module runs
+        raise ConfigError(field, path, f"allowed: an importable {what} "
+                                       f"(import {module_name}: {type(exc).__name__}: {exc})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ConfigError(field, path, f"allowed: an importable {what} (module {module_name} has no {attr})")
+        obj = getattr(obj, part)
+    return obj
+
+
 def load(name: str, field: str = "--controller") -> type:
     """The class an import path or an entry-point name stands for; ConfigError if it does not import
     or is not a controller."""
     if is_import_path(name):
-        module_name, _, attr = name.partition(":")
-        if not module_name or not attr:
-            raise ConfigError(field, name, f"allowed: an import path {IMPORT_PATH}")
-        _search_current_folder()
-        try:
-            obj: Any = importlib.import_module(module_name)
-        except Exception as exc:  # ImportError, or an error while the module runs
-            raise ConfigError(field, name, f"allowed: an importable {IMPORT_PATH} "
-                                           f"(import {module_name}: {type(exc).__name__}: {exc})") from None
-        for part in attr.split("."):
-            if not hasattr(obj, part):
-                raise ConfigError(field, name, f"allowed: an importable {IMPORT_PATH} "
-                                               f"(module {module_name} has no {attr})")
-            obj = getattr(obj, part)
-        return _check_class(name, obj, field)
+        return _check_class(name, import_object(name, field), field)
     ep = entry_points().get(name)
     if ep is None:
         raise KeyError(name)

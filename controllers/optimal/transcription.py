@@ -94,7 +94,7 @@ so the Pontryagin costate at collocation point j is (Radau/Gauss costate mapping
 ``S`` the state scaling and ``c = 1/rho`` the objective scaling (:meth:`CollocationProblem.solve`)
 (the multipliers of IPOPT and fatrop agree; those of ``"sqp"`` to its QP tolerance).
 Stationarity in the control values is then Eq. 23 at each collocation point (``"collocation"``)
-or its B-weighted mean over the interval (``"hold"``): :func:`graspsim.controllers.optimal.olopt.pontryagin_residual`.
+or its B-weighted mean over the interval (``"hold"``): :func:`graspsim.verification.pontryagin_residual`.
 """
 
 from __future__ import annotations

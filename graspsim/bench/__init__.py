@@ -16,6 +16,7 @@ from graspsim.bench.runs import (
     adaptive_runs,
     batch_rates,
     controller_runs,
+    learning_runs,
     mujoco_step_floor,
     protocol_runs,
     tissue_runs,
@@ -42,6 +43,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
         k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
     out.update(tissue_runs(scenario, repeats=repeats))
     out.update(protocol_runs(scenario, repeats=repeats))
+    out.update(learning_runs(scenario, repeats=repeats))
     out.update(adaptive_runs(scenario, repeats=repeats))
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
     out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
@@ -92,7 +94,8 @@ REQUIRED_KEYS = ("ode_run_s", "python_loop_run_s", "mujoco_run_s", "mujoco_pytho
 
 __all__ = [
     "COMMANDS", "FEEDBACK", "MEMORY_SAMPLE_S", "QUICK_REFERENCE", "REQUIRED_KEYS", "BenchFailed", "adaptive_runs",
-    "batch_rates", "bench", "command_cost", "controller_runs", "do_mpc_comparison", "machine", "measure_command",
+    "batch_rates", "bench", "command_cost", "controller_runs", "learning_runs", "do_mpc_comparison", "machine",
+    "measure_command",
     "mpc_learning_solves", "mpc_rti_solves", "mpc_solves", "mujoco_step_floor", "protocol_runs", "rti_qp_variants",
     "tissue_runs",
     "tree_memory",

@@ -152,3 +152,47 @@ def protocol_runs(scenario: Scenario, *, repeats: int) -> dict[str, Any]:
     comp = _median_time(lambda: run(GuardedController(_ProtocolCompiled(), "protocol-compiled"), sc), 4 * repeats,
                         "protocol compiled law on ode")
     return {"protocol_run_s": {"act": act, "compiled": comp}, "protocol_act_over_compiled": act / comp}
+
+
+def learning_runs(scenario: Scenario, *, repeats: int) -> dict[str, Any]:
+    """The learning agents' costs: one Gymnasium step at the 1-ms control period (10 sample periods
+    of the ODE), made by ``gymnasium.make`` (its wrappers included) and bare; and a 20-s grasp of a
+    linear policy on the compiled loop (what one ARS rollout costs), with the rollouts per minute
+    on 2 threads."""
+    import time
+
+    import gymnasium as gym
+
+    import graspsim.envs  # noqa: F401  (registers graspsim/Grasp-v0)
+    from graspsim.controllers.policy.controller import PolicyController
+    from graspsim.controllers.policy.linear import LinearPolicy
+    from graspsim.controllers.policy.observation import ObservationLayout
+    from graspsim.envs import ENV_ID
+
+    def per_step(env) -> float:
+        env.reset(seed=0)
+        action = np.array([20.0])
+        steps, t0 = 0, time.perf_counter()
+        while True:
+            steps += 1
+            _, _, term, trunc, _ = env.step(action)
+            if term or trunc:
+                return (time.perf_counter() - t0) / steps
+
+    made = gym.make(ENV_ID, scenario=scenario.with_noise(5.0, 5.0))
+    per_step(made)  # compiles
+    wrapped = min(per_step(made) for _ in range(max(repeats, 3)))
+    bare = min(per_step(made.unwrapped) for _ in range(max(repeats, 3)))
+    made.close()
+    policy = LinearPolicy.feedforward(ObservationLayout())
+    sc = scenario.with_noise(5.0, 5.0, seed=0)
+    rollout = _median_time(lambda: run(PolicyController.of(policy), sc), 4 * repeats, "linear policy on ode")
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = 8 * max(repeats, 1)
+    with ThreadPoolExecutor(2) as pool:
+        t0 = time.perf_counter()
+        list(pool.map(lambda _: run(PolicyController.of(policy), sc), range(n)))
+        rate = 60.0 * n / (time.perf_counter() - t0)
+    return {"env_step_us": {"gym_make": 1e6 * wrapped, "unwrapped": 1e6 * bare},
+            "policy_run_s": rollout, "ars_rollouts_per_min_2_threads": rate}

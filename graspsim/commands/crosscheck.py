@@ -36,12 +36,12 @@ def main(args) -> int:
     from dataclasses import replace
 
     from graspsim.commands.config_file import controller_tables
-    from graspsim.controllers import available
+    from graspsim.controllers.core.base import runnable_by_default
     from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
     from graspsim.experiments.grammar import parse_controllers
     from graspsim.experiments.specs import check_controllers
 
-    specs = parse_controllers(args.controllers, available(), base=controller_tables(args))
+    specs = parse_controllers(args.controllers, runnable_by_default(), base=controller_tables(args))
     scenario = scenario_from_args(args)
     check_controllers(specs, "--controllers", scenario)
     rows = [replace(compare(s.name, scenario, plant_options={"tissue_callback": args.tissue_callback},

@@ -147,11 +147,6 @@ def parse_fractions(text: str, field: str) -> tuple[float, ...]:
     return parse_values(text, field, FRACTIONS)
 
 
-def parse_times(text: str, field: str) -> tuple[float, ...]:
-    """Durations in [s] (:data:`TIMES`)."""
-    return parse_values(text, field, TIMES)
-
-
 # -- controller specs ------------------------------------------------------------------
 
 

@@ -17,6 +17,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from graspsim.controllers.core.plugins import STATUS_TIME_LIMIT
 from graspsim.errors import ConfigError, ControllerFailure, SimulationDiverged, SolverError
 from graspsim.experiments.plan import Task
 from graspsim.experiments.specs import ControllerSpec
@@ -27,7 +28,6 @@ STATUS_OK = "ok"
 STATUS_DIVERGED = "diverged"
 STATUS_SOLVER = "solver_error"
 STATUS_CONTROLLER = "controller_error"
-STATUS_TIME_LIMIT = "time_limit"
 FAILURES = (STATUS_CONTROLLER, STATUS_TIME_LIMIT)
 """Statuses of a run whose controller misbehaved (raised, returned NaN or a wrong shape, or ran
 over its time limit): recorded with the reason, the sweep goes on, the command exits non-zero.

@@ -74,6 +74,9 @@ class ControllerSpec:
             from graspsim.controllers.core.plugins import source_digest
 
             out["source"] = source_digest(controller_class(self.name))
+        inputs = getattr(controller_class(self.name), "identity_inputs", None)
+        if inputs is not None:  # what its options point at (a policy file's bytes)
+            out["inputs"] = inputs(dict(self.options))
         if self.knows_truth:  # a belief run's key has no model entry
             out["model"] = self.model
         return out

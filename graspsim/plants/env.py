@@ -8,6 +8,14 @@ and velocity with the scenario's output noise, and the reward is minus the
 integrand of Eq. 4 at the start of the period times the period, so an episode's
 return is -J of the runner's rectangle rule (true-state convention, commanded
 force; input noise belongs to the runner).
+
+The observation's ``"observation"`` entry is the vector of the Gymnasium environment
+(:mod:`graspsim.envs`, the layout of :mod:`graspsim.controllers.policy.observation`), built by the
+same function, with one control period per environment step (the sample period here) and the
+default preview. The Gymnasium environment is the one to learn on: it runs the runner's compiled
+loop on either backend and any tissue model, holds each action for a settable control period,
+applies the input noise and rewards Eq. 4 under the scenario's conventions; this one is
+dm_control's interface to the MuJoCo plant.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ from dm_control import mujoco as dm_mujoco  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 
+from graspsim.controllers.policy.observation import ObservationLayout, fill_observation, reference_rows, scales
 from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError
 from graspsim.loopbody import measure
@@ -42,6 +51,10 @@ class GraspTask(control.Task):
         self._stage = 0.0
         self._noise = None
         self._rho = scenario.weights.rho(scenario.tissue)
+        self.layout = ObservationLayout(control_period=self._dt, measurement=scenario.conventions.measurement)
+        self._rows = reference_rows(self.layout, scenario.for_controllers())
+        self._scales = scales(self.layout, scenario)
+        self._last = 0.0
 
     def initialize_episode(self, physics) -> None:
         t = self.scenario.tissue
@@ -49,6 +62,7 @@ class GraspTask(control.Task):
         physics.data.qpos[0] = 0.0
         physics.data.qvel[0] = 0.0
         self._k = 0
+        self._last = 0.0
         self._noise = draw_noise(self.scenario.noise, self.scenario.n_samples + 1, seed=self.scenario.seed, tissue=t)
 
     def action_spec(self, physics):
@@ -61,6 +75,7 @@ class GraspTask(control.Task):
         ref = self._ref_samples
         u = float(np.asarray(action).reshape(-1)[0])
         physics.data.ctrl[0] = u
+        self._last = min(max(u, -self.scenario.tissue.peak_force), self.scenario.tissue.peak_force)
         w = self.scenario.weights
         e1 = physics.data.qpos[0] - ref.x1r[k]
         e2 = physics.data.qvel[0] - ref.x2r[k]
@@ -74,7 +89,9 @@ class GraspTask(control.Task):
         k = min(self._k, self._noise.position.shape[0] - 1)
         y1, y2 = measure(physics.data.qpos[0], physics.data.qvel[0], self._noise.position[k],
                          self._noise.velocity[k], True)
-        return collections.OrderedDict(position=np.array([y1]), velocity=np.array([y2]))
+        obs = np.zeros(self.layout.size)
+        fill_observation(obs, self._rows[min(self._k, self._rows.shape[0] - 1)], y1, y2, self._last, *self._scales)
+        return collections.OrderedDict(position=np.array([y1]), velocity=np.array([y2]), observation=obs)
 
     def get_reward(self, physics) -> float:
         return -self._stage
