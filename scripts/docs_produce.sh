@@ -3,10 +3,12 @@
 # command that made it in command.txt beside it. Then `python scripts/docs_results.py` renders
 # them into docs/results/generated/ and the README's headline table.
 #
-#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [bench]   (default: reproduce crosscheck)
+#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [bench]
+#   (default: reproduce crosscheck)
 #
-# benchmark and bench are opt-in: they take long (the full benchmark about 45 min on 2 cores), and
-# bench's times mean something only on a quiet machine.
+# benchmark, learning and bench are opt-in: they take long (the full benchmark about 45 min on 2
+# cores; learning trains three policies, about 12 min, then scores them in the benchmark's store,
+# so run it after benchmark), and bench's times mean something only on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-disable}
@@ -35,11 +37,39 @@ for target in "${targets[@]}"; do
       cp out/benchmark/scorecard.json out/benchmark/scorecard.png docs/results/benchmark/
       echo "${cmd[*]}" > docs/results/benchmark/command.txt
       ;;
+    learning)
+      mkdir -p docs/results/learning
+      : > docs/results/learning/command.txt
+      specs=()
+      for budget in 500 2000 8000; do
+        cmd=(graspsim train --rollouts "$budget" --seed 0 --out "out/train-$budget" --benchmark none)
+        "${cmd[@]}"
+        echo "${cmd[*]}" >> docs/results/learning/command.txt
+        cp "out/train-$budget/policy.json" "docs/results/learning/policy-$budget.json"
+        cp "out/train-$budget/learning_curve.csv" "docs/results/learning/learning_curve-$budget.csv"
+        specs+=(--controller "policy@path=docs/results/learning/policy-$budget.json")
+      done
+      cmd=(graspsim benchmark "${specs[@]}" --out out/benchmark)
+      "${cmd[@]}"
+      echo "${cmd[*]}" >> docs/results/learning/command.txt
+      cp out/benchmark/scorecard.json docs/results/learning/scorecard.json
+      cp out/train-8000/learning_curve.png docs/results/learning/learning_curve.png
+      ;;
+    sb3)
+      # needs stable-baselines3 and PyTorch (examples/sb3/train_sb3.py); the built-ins' runs are reused
+      mkdir -p docs/results/learning
+      c1=(python examples/sb3/train_sb3.py --timesteps 1000000 --seed 0 --out out/sb3)
+      c2=(graspsim benchmark --controller "policy@function=sb3_policy:act" --quick --out out/benchmark)
+      "${c1[@]}"
+      PYTHONPATH=examples/sb3 "${c2[@]}"
+      cp out/benchmark/scorecard.json docs/results/learning/sb3_scorecard.json
+      printf '%s\nPYTHONPATH=examples/sb3 %s\n' "${c1[*]}" "${c2[*]}" > docs/results/learning/sb3_command.txt
+      ;;
     bench)
       cmd=(graspsim bench --out docs)
       "${cmd[@]}"
       echo "${cmd[*]}" > docs/bench.command.txt
       ;;
-    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, bench)" >&2; exit 2 ;;
+    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, learning, sb3, bench)" >&2; exit 2 ;;
   esac
 done

@@ -106,7 +106,7 @@ def test_crosscheck_reports_agreement(capsys):
 
 def test_tune_pid_reports_pso_beside_grid(capsys):
     assert main(["tune-pid", "--particles", "3", "--iterations", "1", "--points", "2",
-                 "--tune-sample-period", "1e-3", "--workers", "1"]) == 0
+                 "--tune-sample-period", "1e-3", "--threads", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["pso"]["n_evaluations"] == 6 and out["grid"]["n_evaluations"] == 8
     assert out["pso"]["J"] > 0 and out["grid"]["J"] > 0
@@ -245,7 +245,7 @@ def test_out_is_a_folder_in_every_command(cmd, name, tmp_path):
 def test_tune_pid_writes_its_json_into_the_out_folder(tmp_path, capsys):
     out = tmp_path / "tune"
     assert main(["tune-pid", "--particles", "2", "--iterations", "0", "--skip-grid", "--tune-sample-period", "1e-3",
-                 "--workers", "1", "--t-final", "2", "--hold-start", "0.5", "--hold-end", "1", "--ramp-down-end",
+                 "--threads", "1", "--t-final", "2", "--hold-start", "0.5", "--hold-end", "1", "--ramp-down-end",
                  "1.5", "--corner-width", "0.1", "--out", str(out)]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert json.loads((out / "tune_pid.json").read_text()) == printed

@@ -57,3 +57,25 @@ def test_environment_sub_steps_like_the_runner(short):
             plant.step(25.0)
             expected.append(plant.state[0])
     np.testing.assert_array_equal(np.array(positions), np.array(expected))
+
+
+def test_environment_observes_the_gymnasium_vector(short):
+    # the dm_env task builds the Gymnasium environment's observation with the same function; noise
+    # free, on the same MuJoCo plant and the same forces, the two vectors agree to the last bit
+    from graspsim.envs import GraspEnv
+
+    sc = Scenario(reference_spec=short.reference_spec, conventions=Conventions(sample_period=5e-4))
+    dm = grasp_environment(sc)
+    gym_env = GraspEnv(scenario=sc, backend="mujoco", control_period=5e-4)
+    try:
+        ts = dm.reset()
+        obs, _ = gym_env.reset(seed=0)
+        np.testing.assert_array_equal(ts.observation["observation"], obs)
+        for k in range(200):
+            u = 20.0 + 5.0 * np.sin(0.05 * k)
+            ts = dm.step([u])
+            obs, *_ = gym_env.step(np.array([u]))
+            np.testing.assert_array_equal(ts.observation["observation"], obs)
+    finally:
+        dm.close()
+        gym_env.close()

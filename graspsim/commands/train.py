@@ -36,7 +36,8 @@ def add_parser(sub):
     p.add_argument("--control-period", type=number, default=1e-3, help="seconds between actions (default 0.001)")
     p.add_argument("--input-noise", type=percent, default=5.0, help="training input noise, %% (default 5)")
     p.add_argument("--output-noise", type=percent, default=5.0, help="training output noise, %% (default 5)")
-    p.add_argument("--workers", type=positive_int, default=2, help="threads running rollouts (default 2)")
+    p.add_argument("--threads", type=positive_int, default=2,
+                   help="threads running rollouts (default 2; the compiled loop releases the GIL)")
     p.add_argument("--out", type=Path, default=Path("out/train"), help="output folder (default out/train)")
     p.add_argument("--benchmark", choices=("quick", "full", "none"), default="quick",
                    help="score the policy on the benchmark afterwards (default quick)")
@@ -54,7 +55,7 @@ def main(args) -> int:
     layout = ObservationLayout(preview=args.preview, control_period=args.control_period)
     settings = ARSSettings(rollouts=args.rollouts, directions=args.directions, top=args.top,
                            step_size=args.step_size, exploration=args.exploration, seed=args.seed,
-                           input_noise=args.input_noise, output_noise=args.output_noise, workers=args.workers,
+                           input_noise=args.input_noise, output_noise=args.output_noise, threads=args.threads,
                            layout=layout)
     out = check_output_dir(args.out)
     out.mkdir(parents=True, exist_ok=True)

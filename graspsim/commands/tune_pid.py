@@ -36,7 +36,8 @@ def add_parser(sub):
     p.add_argument("--kp", type=number, nargs=2, default=(100.0, 2000.0), metavar=("LO", "HI"))
     p.add_argument("--ki", type=number, nargs=2, default=(0.0, 8000.0), metavar=("LO", "HI"))
     p.add_argument("--kd", type=number, nargs=2, default=(0.0, 30.0), metavar=("LO", "HI"))
-    p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="threads per swarm batch")
+    p.add_argument("--threads", type=positive_int, default=os.cpu_count() or 1,
+                   help="threads per swarm batch (default: the cores; the compiled loops run in parallel threads)")
     p.add_argument("--skip-grid", action="store_true", help="PSO only")
     p.add_argument("--out", type=Path, help=f"output folder: also write the JSON to {OUTPUT} there")
     add_set_option(p, "the tuned PID other than its gains (derivative=velocity, filter_ratio=5...)")
@@ -82,7 +83,7 @@ def main(args) -> int:
     scenario = scenario_from_args(args)
     bounds = (tuple(args.kp), tuple(args.ki), tuple(args.kd))
     common = dict(bounds=bounds, seed=args.seed, noise=(args.tune_input_noise, args.tune_output_noise),
-                  sample_period=args.tune_sample_period, workers=args.workers, pid_options=pid_options)
+                  sample_period=args.tune_sample_period, workers=args.threads, pid_options=pid_options)
     if args.skip_grid:
         result = {"pso": tune_pid(scenario, n_particles=args.particles, iterations=args.iterations, **common).summary()}
     else:

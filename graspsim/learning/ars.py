@@ -64,13 +64,13 @@ class ARSSettings:
     """Iterations between evaluations of the current policy for the learning curve."""
     evaluation_episodes: int = 8
     """Fixed (tissue, seed) episodes of each evaluation."""
-    workers: int = 2
-    """Threads running rollouts."""
+    threads: int = 2
+    """Threads running rollouts (the compiled loop releases the GIL)."""
     layout: ObservationLayout = field(default_factory=ObservationLayout)
 
     def __post_init__(self) -> None:
         for name in ("rollouts", "directions", "top", "population_size", "evaluate_every", "evaluation_episodes",
-                     "workers"):
+                     "threads"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(name, v, "allowed: a whole number >= 1")
@@ -147,7 +147,7 @@ def train(settings: ARSSettings, *, base: Scenario | None = None, start: LinearP
     theta = policy.theta.copy()
     curve: list[dict] = []
     done = 0
-    pool = ThreadPoolExecutor(settings.workers)
+    pool = ThreadPoolExecutor(settings.threads)
 
     def costs(thetas, scenarios):
         return list(pool.map(lambda a: rollout_cost(policy.with_theta(a[0]), a[1]), zip(thetas, scenarios)))

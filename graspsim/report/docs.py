@@ -8,6 +8,9 @@ source                                       made by (its ``command.txt``, or th
 ``docs/results/reproduce/results.json``      ``graspsim reproduce`` (and the figures beside it)
 ``docs/results/crosscheck/results.json``     ``graspsim crosscheck --json``
 ``docs/bench.json``                          ``graspsim bench --out docs``
+``docs/results/benchmark/scorecard.json``    ``graspsim benchmark --out out/benchmark``
+``docs/results/learning/``                   ``graspsim train`` at three budgets, then
+                                             ``graspsim benchmark`` of the three policies
 ============================================ =============================================
 
 :func:`generate` turns them into Markdown pages under ``docs/results/generated/`` (each
@@ -440,6 +443,73 @@ def protocol_speed_page(bench: Mapping[str, Any] | None, command: str, source: s
             f"The compiled law is {fmt(ratio_)} times faster.\n")
 
 
+LEARNING_BASELINES = ("fldb", "mpc", "mpc-adaptive")
+"""The built-ins the learned policies are set against on the learning page."""
+
+
+def learning_page(folder: Path, command: str, source: str) -> str:
+    """The learned policies at each training budget against FLDB, MPC and adaptive MPC, per task."""
+    card = _read_json(folder / "scorecard.json")
+    budgets = sorted(int(p.stem.split("-")[1]) for p in folder.glob("policy-*.json"))
+    if card is None or not budgets:
+        return _missing(source, command)
+    labels = {}
+    for b in budgets:
+        label = next((c for c in card["controllers"] if c.startswith("policy@") and c.endswith(f"policy-{b}.json")),
+                     None)
+        if label is not None:
+            rows = _csv_rows(folder / f"learning_curve-{b}.csv")
+            labels[label] = int(rows[-1]["rollouts"]) if rows else b  # the rollouts run: whole iterations
+    made = (_made_by(command, source) if "\n" not in command else
+            f"*Generated from `{source}`, written by:*\n\n```bash\n{command}\n```\n")
+    lines = [made,
+             f"{'Quick sizes' if card.get('quick') else 'Full sizes'}, backend {card['backend']}. "
+             "Each policy is the linear policy that `graspsim train` learned with the budget shown "
+             "(rollouts: 20-s grasps on tissues of the training population; seed 0). J/best is the geometric mean "
+             "over the task's cells of the controller's mean J over the cell's best (1 = the best everywhere); "
+             "coverage counts the cells where it is the best or within 10 % of it.", "",
+             "| budget (rollouts) | evaluation J at the start | at the end |", "|---|---|---|"]
+    for b in budgets:
+        rows = _csv_rows(folder / f"learning_curve-{b}.csv")
+        if rows:
+            lines.append(f"| {rows[-1]['rollouts']} | {fmt(float(rows[0]['geomean_J']))} | "
+                         f"{fmt(float(rows[-1]['geomean_J']))} |")
+    lines += ["", "J/best (coverage) per task:", ""]
+    names = [c for c in LEARNING_BASELINES if c in card["controllers"]] + list(labels)
+    lines += _ratio_table(card, names, [f"policy, {labels[c]} rollouts" if c in labels else f"`{c}`" for c in names])
+    sb3 = _read_json(folder / "sb3_scorecard.json")
+    if sb3 is not None:
+        agent = next((c for c in sb3["controllers"] if c.startswith("policy@function=")), None)
+        if agent is not None:
+            names = [c for c in LEARNING_BASELINES if c in sb3["controllers"]] + [agent]
+            cmd = (folder / "sb3_command.txt").read_text().strip() if (folder / "sb3_command.txt").is_file() else ""
+            lines += ["", f"The Stable-Baselines3 agent of `examples/sb3/`, "
+                          f"{'quick sizes' if sb3.get('quick') else 'full sizes'}, J/best (coverage), made by:", "",
+                      f"```bash\n{cmd}\n```", ""]
+            lines += _ratio_table(sb3, names, [f"`{c}`" for c in names])
+    return "\n".join(lines) + "\n"
+
+
+def _ratio_table(card: Mapping[str, Any], names: list[str], titles: list[str]) -> list[str]:
+    """Rows: per task, each controller's geometric-mean J/best and its coverage."""
+    head = ["task"] + titles
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for t in card["tasks"]:
+        per = t["per_controller"]
+        cells = [f"{fmt(per[c]['geomean_ratio'])} ({per[c]['coverage']}/{per[c]['cells']})" for c in names]
+        lines.append(f"| {t['task']} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _csv_rows(path: Path):
+    import csv
+
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
 def controllers_page() -> str:
     """Every built-in controller: its name, its module and the first line of its docstring."""
     from graspsim.controllers.core.base import builtins, controller_class
@@ -491,6 +561,11 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     card = _read_json(lb_dir / "scorecard.json")
     outputs[out_dir / "leaderboard.md"] = leaderboard_page(
         card, command_of(card, lb_dir, "graspsim benchmark"), "docs/results/benchmark/scorecard.json").encode()
+
+    ln_dir = docs / "results" / "learning"
+    ln_cmd = (ln_dir / "command.txt").read_text().strip() if (ln_dir / "command.txt").is_file() else \
+        "bash scripts/docs_produce.sh learning"
+    outputs[out_dir / "learning.md"] = learning_page(ln_dir, ln_cmd, "docs/results/learning/").encode()
 
     outputs[out_dir / "parameters.md"] = parameters_page().encode()
     outputs[out_dir / "controllers.md"] = controllers_page().encode()
