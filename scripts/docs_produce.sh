@@ -58,7 +58,7 @@ for target in "${targets[@]}"; do
     sb3)
       # needs stable-baselines3 and PyTorch (examples/sb3/train_sb3.py); the built-ins' runs are reused
       mkdir -p docs/results/learning
-      c1=(python examples/sb3/train_sb3.py --timesteps 1000000 --seed 0 --out out/sb3)
+      c1=(python examples/sb3/train_sb3.py --timesteps 500000 --seed 0 --out out/sb3)
       c2=(graspsim benchmark --controller "policy@function=sb3_policy:act" --quick --out out/benchmark)
       "${c1[@]}"
       PYTHONPATH=examples/sb3 "${c2[@]}"
