@@ -199,6 +199,8 @@ class GraspEnv(gym.Env):
 
     # ------------------------------------------------------------------ the Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start a grasp: ``(observation, info)``; ``seed`` draws the noise as ``graspsim run --seed``
+        does, ``options`` may give the episode's ``tissue``, ``tissue_params``, ``patient`` or ``scenario``."""
         super().reset(seed=seed)
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
         sc = self._episode_scenario(episode_seed, dict(options or {}))
@@ -244,6 +246,7 @@ class GraspEnv(gym.Env):
         return self._obs.copy(), {"t": 0.0, "seed": sc.seed}
 
     def step(self, action):
+        """Hold ``action`` [N] for one control period: ``(observation, reward, terminated, truncated, info)``."""
         if self.scenario is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         if self._k >= self._n:
@@ -282,6 +285,7 @@ class GraspEnv(gym.Env):
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
+        """Release the plant (MuJoCo's tissue callback)."""
         if self._plant is not None:
             self._plant.close()
             self._plant = None
