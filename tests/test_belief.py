@@ -166,8 +166,10 @@ def noisy_exponential():
     return sc, run(make("feedforward"), sc)
 
 
-def test_generic_ekf_on_the_exponential_is_the_specialised_one(noisy_exponential):
-    """The n-state filter on the exponential law against the 2-state filter over a noisy record.
+@pytest.mark.parametrize("use_velocity", [False, True])
+def test_generic_ekf_on_the_exponential_is_the_specialised_one(noisy_exponential, use_velocity):
+    """The n-state filter on the exponential law against the 2-state filter over a noisy record,
+    correcting with the position alone and with the measured velocity too.
 
     Same mean (the model's RK4 is the paper's RK4 in the same arithmetic), same transition up to
     the central difference of dF/dx1 (truncation (beta h)^2/6 ~ 4e-11 and round-off ~1e-11
@@ -175,13 +177,14 @@ def test_generic_ekf_on_the_exponential_is_the_specialised_one(noisy_exponential
     of their scale over 6000 samples (measured: ~1e-12).
     """
     sc, r = noisy_exponential
-    ref, gen = ExtendedKalmanFilter(sc), ExtendedKalmanFilterN(sc)
+    st = EKFSettings(use_velocity=use_velocity)
+    ref, gen = ExtendedKalmanFilter(sc, st), ExtendedKalmanFilterN(sc, st)
     assert gen.nx == 2 and gen.state.shape == (ekf_n_layout(2),)
     xs_r, xs_g, P_r, P_g = [], [], [], []
     for k in range(len(r.u_cmd)):
-        xs_r.append(ref.update(r.y[k, 0], r.u_cmd[k]))
+        xs_r.append(ref.update(r.y[k, 0], r.u_cmd[k], r.y[k, 1]))
         P_r.append(ref.covariance)
-        xs_g.append(gen.update(r.y[k, 0], r.u_cmd[k]))
+        xs_g.append(gen.update(r.y[k, 0], r.u_cmd[k], r.y[k, 1]))
         P_g.append(gen.covariance)
     xs_r, xs_g, P_r, P_g = map(np.array, (xs_r, xs_g, P_r, P_g))
     for a, b in ((xs_r, xs_g), (P_r, P_g)):
@@ -228,7 +231,7 @@ def test_compiled_n_state_ekf_law_runs_the_same_filter():
     assert status == OK
     ekf = ExtendedKalmanFilterN(sc)
     for k in range(n):
-        ekf.update(ys[k, 0], us[k])
+        ekf.update(ys[k, 0], us[k], ys[k, 1])
     m = ekf.nx + ekf.nx**2
     np.testing.assert_allclose(state[:m], ekf.state[:m], rtol=1e-12, atol=1e-12 * np.max(np.abs(ekf.state[:m])))
     assert np.max(np.abs(state[2:4])) > 1.0  # the filter's memory moved

@@ -1,4 +1,4 @@
-"""The extended Kalman filter of graspsim.controllers.estimation.state_ekf on the position alone."""
+"""The extended Kalman filter of graspsim.controllers.estimation.state_ekf: on the position, and with the velocity."""
 
 from __future__ import annotations
 
@@ -123,7 +123,7 @@ def test_compiled_law_runs_the_same_filter(noisy_run):
     # the plant saw the same forces as in the run, so the same states and measurements
     np.testing.assert_allclose(xs, r.x[: n + 1], rtol=0, atol=1e-15)
     for k in range(n):
-        ekf.update(ys[k, 0], us[k])
+        ekf.update(ys[k, 0], us[k], ys[k, 1])
     assert not np.array_equal(state, initial_state(ekf.settings))  # the compiled filter moved
     np.testing.assert_allclose(state, ekf.state, rtol=1e-12, atol=0)
 
@@ -133,3 +133,47 @@ def test_settings_are_validated():
         EKFSettings(input_std=-1.0)
     with pytest.raises(ConfigError, match="ekf.min_position_std"):
         EKFSettings(min_position_std=0.0)
+
+
+def test_the_velocity_measurement_makes_the_estimate_better(noisy_run):
+    """More information cannot make a Kalman filter's posterior wider: with the measured velocity the
+    variance of every component is at most the position-only filter's at every sample (1e-12
+    relative slack for round-off; the linearisation points differ only by the better estimate),
+    and the true errors shrink with it (measured: velocity RMS error 2.3x smaller)."""
+    sc, r = noisy_run
+    assert sc.conventions.measurement == "position_velocity"
+    xp, Pp = ExtendedKalmanFilter(sc, EKFSettings(use_velocity=False)).filter(r.y[:, 0], r.u_cmd)
+    xv, Pv = ExtendedKalmanFilter(sc).filter(r.y[:, 0], r.u_cmd, r.y[:, 1])  # the default: use it
+    for i in range(2):
+        assert np.all(Pv[:, i, i] <= Pp[:, i, i] * (1 + 1e-12))
+    rms = [np.sqrt(np.mean((x - r.x[:-1]) ** 2, axis=0)) for x in (xp, xv)]
+    assert rms[1][1] < 0.8 * rms[0][1], rms
+    assert rms[1][0] <= rms[0][0] * 1.05, rms  # the position, already well filtered, is no worse
+
+
+def test_the_joint_ekf_with_learning_off_is_the_state_ekf(noisy_run):
+    """The joint EKF of (x1, x2, ln alpha, ln beta) with zero prior covariance and random walk of the
+    parameters never moves them (their gain is exactly zero), and its state part is this filter
+    with the velocity: the same transition, process noise, RK4 mean and sequential scalar updates.
+    The parameters enter as exp(ln alpha), 1 ulp from alpha, so the two agree to round-off:
+    1e-9 of each component's scale over 30 000 samples (measured ~1e-13)."""
+    from graspsim.controllers.estimation.identification import JointEKFSettings, OnlineEstimator
+
+    sc, r = noisy_run
+    ekf = ExtendedKalmanFilter(sc)
+    joint = OnlineEstimator("ekf", sc, ekf=JointEKFSettings(learn=False))
+    xs_a, xs_b, P_a, P_b = [], [], [], []
+    for k in range(len(r.u_cmd)):
+        xs_a.append(ekf.update(r.y[k, 0], r.u_cmd[k], r.y[k, 1]))
+        P_a.append(ekf.covariance)
+        joint.correct(r.y[k, 0], r.y[k, 1])
+        xs_b.append(joint.state[:2].copy())
+        joint.predict(r.u_cmd[k])
+        P_b.append(joint.log_covariance[:2, :2])  # both after the prediction
+    # never moved: exp(ln alpha) is alpha to an ulp or two
+    np.testing.assert_allclose(joint.parameters, (sc.belief.alpha, sc.belief.beta, sc.belief.damping),
+                               rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(joint.log_covariance[2:, :], 0.0)
+    for a, b in ((np.array(xs_a), np.array(xs_b)), (np.array(P_a), np.array(P_b))):
+        scale = np.max(np.abs(a), axis=0)
+        assert np.all(np.abs(a - b) <= 1e-9 * scale)

@@ -364,3 +364,52 @@ def test_the_4_state_predict_is_the_general_one():
     P5 = s5[_P:_P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
     np.testing.assert_allclose(P4, P5, rtol=0, atol=1e-12 * np.max(np.abs(P4)))
     np.testing.assert_allclose(s4[:4], s5[:4], rtol=1e-14)
+
+
+# ------------------------------------------------------------------ consistency (NEES)
+def test_nees_of_a_consistent_gaussian_error_is_its_dimension():
+    """Errors drawn from N(0, P_k) with P_k known: e^T P^-1 e is chi-square with n degrees of
+    freedom, so its mean over 20 000 samples is n within 5 standard errors (sqrt(2n / N)), and
+    the average over M = 10 such runs falls inside anees_band at about its rate (95 %, +-2 %)."""
+    from graspsim.experiments.stats import anees_band, nees
+
+    rng = np.random.default_rng(5)
+    n, N, M = 3, 20000, 10
+    A = rng.normal(size=(N, n, n))
+    P = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(n)
+    L = np.linalg.cholesky(P)
+    runs = [nees((L @ rng.normal(size=(N, n, 1)))[..., 0], P) for _ in range(M)]
+    assert abs(np.mean(runs[0]) - n) < 5 * math.sqrt(2 * n / N)
+    lo, hi = anees_band(n, M)
+    inside = np.mean((np.mean(runs, axis=0) >= lo) & (np.mean(runs, axis=0) <= hi))
+    assert 0.93 <= inside <= 0.97
+    assert nees(np.array([[2.0, 0.0, 0.0]]), np.eye(3)[None] * 4.0)[0] == pytest.approx(1.0, rel=1e-15)
+
+
+def test_identify_reports_the_joint_ekfs_nees():
+    """The identification study's NEES blocks, recomputed by hand from the replayed filter at one
+    kept sample (the same state, the same covariance, an explicit inverse instead of a solve):
+    equal to 1e-9 relative (P's condition number ~1e6 at these scales, times round-off)."""
+    from graspsim.controllers.estimation.identification import log_covariances, replay
+    from graspsim.experiments import identify
+
+    sc = Scenario(reference_spec=SHORT)
+    res = identify.study(sc, noise_levels=(5.0,), seeds=(0, 1, 2))
+    lvl = res["levels"][0]
+    assert set(lvl["nees"]) == {"state", "parameters", "joint"}
+    assert lvl["nees"]["joint"]["dimension"] == 4 and 0.0 <= lvl["nees"]["joint"]["inside"] <= 1.0
+    assert any("ANEES" in line for line in identify.summary_lines(res))
+    # by hand: seed 0, the 10th kept sample (t = 0.1 s)
+    scn = sc.with_noise(5.0, 5.0, seed=0)
+    ctrl = make("fldb-adaptive")
+    r = run(ctrl, scn)
+    ep, s0 = ctrl.estimator_arrays
+    raw = replay(ep, s0, r.y, r.u_cmd, keep_state=True)["raw"]
+    k = 10 * identify.NEES_EVERY
+    P = log_covariances(raw[k:k + 1], ep)[0]
+    e = np.array([raw[k, 0] - r.x[k, 0], raw[k, 1] - r.x[k, 1],
+                  raw[k, 2] - math.log(sc.tissue.alpha), raw[k, 3] - math.log(sc.tissue.beta)])
+    want = e @ np.linalg.inv(P) @ e
+    got = identify._nees_series(raw, ep, r.x[:-1], (sc.tissue.alpha, sc.tissue.beta))["joint"][10]
+    assert got == pytest.approx(want, rel=1e-9)
+    assert lvl["runs"][0]["nees"]["joint"] > 0 and "nees_series" not in lvl["runs"][0]

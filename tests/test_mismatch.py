@@ -466,6 +466,15 @@ def test_learning_goal_counts_by_hand():
     assert e["nominal_loses"] == 2 and e["beats_nominal"] == 2 and e["not_beaten_cells"] == []
     assert mismatch.family("mpc-robust@applied_horizon=0.1") == "mpc" and mismatch.family("fldb") is None
     assert mismatch.family("mpc-robust-adaptive") == "mpc"
+    assert e["twin"] is False
+    # with its twin in the comparison, the learner is measured against the twin, not the family
+    for c, jt in zip(cells, (1.2, 1.0, 2.0)):
+        c["mean"]["mpc-adaptive@model=truth"] = jt
+    g = mismatch.learning_goal(cells, names + ["mpc-adaptive@model=truth"])
+    e = g["mpc-adaptive"]
+    assert (e["known"], e["twin"]) == ("mpc-adaptive@model=truth", True)
+    assert [r["ratio"] for r in e["ratios"]] == [1.08 / 1.2, 1.5, 1.05]
+    assert "mpc-adaptive@model=truth" not in g  # a twin is a baseline, not a learner
 
 
 def test_tiny_mismatch_map_reports_the_learning_goal(tmp_path, capsys):

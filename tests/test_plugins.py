@@ -146,7 +146,10 @@ def test_map_exits_non_zero_naming_the_failures(tmp_path):
 
 
 def test_import_path_runs_in_the_worker_pool(tmp_path, short):
-    """Spawned workers import the class by its path (they inherit the parent's sys.path)."""
+    """Spawned workers import the class by its path (they inherit the parent's sys.path). The
+    external class runs on the plain path and the built-in on the compiled loop: the same J to
+    1e-12 relative (numpy's SIMD exp on AVX-512 CPUs is 1 ulp from the compiled loop's libm exp on
+    some arguments; measured 1.7e-14, bit for bit elsewhere)."""
     from graspsim.experiments.executors import LocalExecutor
 
     specs = (ControllerSpec(f"{MOD}:Delegate"), ControllerSpec("feedforward"))
@@ -156,7 +159,7 @@ def test_import_path_runs_in_the_worker_pool(tmp_path, short):
         rows = table(plan, store)
     j = {(r["controller"], r["seed"]): r["J_measured"] for r in rows}
     for s in (0, 1, 2):
-        assert j[(f"{MOD}:Delegate", s)] == j[("feedforward", s)]
+        assert j[(f"{MOD}:Delegate", s)] == pytest.approx(j[("feedforward", s)], rel=1e-12)
 
 
 @pytest.fixture(scope="module")

@@ -52,10 +52,15 @@ def test_environment_and_runner_give_the_same_J_for_a_policy(policy_file, backen
 
 
 def test_plain_and_compiled_paths_equal(policy_file):
+    """The same law on both paths, to round-off: the plain path's exp is numpy's, which on CPUs
+    with AVX-512 is its own SIMD routine, 1 ulp from the libm exp that the compiled loop calls on
+    ~5 % of arguments; the closed loop is stable, so the runs stay within 1e-10 relative of each
+    other's scale over 200 000 samples (measured 1.2e-13; bit for bit where the two exps agree)."""
     fast = run(make("policy", path=policy_file), NOISY)
     plain = run(make("policy", path=policy_file), NOISY, fast=False)
-    np.testing.assert_array_equal(fast.u_cmd, plain.u_cmd)
-    np.testing.assert_array_equal(fast.x, plain.x)
+    np.testing.assert_allclose(fast.u_cmd, plain.u_cmd, rtol=0, atol=1e-10 * np.max(np.abs(plain.u_cmd)))
+    for i in range(plain.x.shape[1]):
+        np.testing.assert_allclose(fast.x[:, i], plain.x[:, i], rtol=0, atol=1e-10 * np.max(np.abs(plain.x[:, i])))
 
 
 def test_the_policy_holds_its_force_over_each_control_period(policy_file):

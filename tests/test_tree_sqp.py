@@ -156,9 +156,13 @@ def test_sqp_that_fails_goes_to_ipopt(noisy_short, monkeypatch):
     """A re-plan whose SQP gives up (None: indefinite QP, no convergence) is solved by IPOPT from the
     same start, flagged ``sqp_failed``: the run is then IPOPT's, to the same 1e-8."""
     monkeypatch.setattr(tree_sqp.TreeSQP, "solve", lambda self, args, ref, t0: None)
-    c = make("mpc-robust", applied_horizon=0.5)
+    # the position-only state EKF: its estimates give three warm IPOPT re-plans after the first; with
+    # the velocity the second re-plan's tree IPOPT stalls and goes to the nominal fallback, whose
+    # start has no multipliers to try SQP from
+    opts = {"applied_horizon": 0.5, "ekf.use_velocity": False}
+    c = make("mpc-robust", **opts)
     r = run(c, noisy_short, fast=False)
     assert [s.get("sqp_failed", False) for s in c.solves] == [False, True, True, True]
     assert c.info()["sqp_solves"] == 0
-    ref = run(make("mpc-robust", applied_horizon=0.5, tree_solver="ipopt"), noisy_short, fast=False)
+    ref = run(make("mpc-robust", tree_solver="ipopt", **opts), noisy_short, fast=False)
     assert r.cost.total == pytest.approx(ref.cost.total, rel=1e-8)

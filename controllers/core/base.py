@@ -91,6 +91,17 @@ class Controller(abc.ABC):
         """The law from sample ``k`` on for the compiled loop, or None if there is none."""
         return None
 
+    def known_model_twin(self) -> "Controller | None":
+        """The known-model twin of a learner, or None if this controller learns nothing.
+
+        The twin is the same controller with the same information: the same estimator (what the
+        scenario measures, the same assumed noise levels) and the same re-plan interval, its
+        model fixed and its learning off. ``NAME@model=truth`` runs the twin on the truth, so a
+        learner is compared with what it would do if it knew the tissue (never with a baseline
+        that measures less or re-plans less often).
+        """
+        return None
+
     def check(self, scenario: "Scenario") -> None:
         """Refuse (:class:`ConfigError`) options that do not fit ``scenario``, cheaply, before any run.
 

@@ -108,7 +108,7 @@ def table_ekf_law(params, state, row, y1, y2):
     params: a packed :class:`~graspsim.controllers.core.lawparams.EstimatorParams`, the filter's array of
     :mod:`graspsim.controllers.estimation.state_ekf` (the record's one field, at offset 0); state: the filter's.
     """
-    ekf_correct(params, state, y1)
+    ekf_correct(params, state, y1, y2)
     u = row[0]
     ekf_predict(params, state, u)
     return u
@@ -171,7 +171,7 @@ def fldb_tissue_law(params, state, row, y1, y2):
 @register_jitable
 def table_ekf_tissue_law(params, state, row, y1, y2):
     """The planned force, with the n-state EKF corrected by y1 and predicted under that force."""
-    ekf_n_correct(params, state, y1)
+    ekf_n_correct(params, state, y1, y2)
     u = row[0]
     ekf_n_predict(params, state, u)
     return u

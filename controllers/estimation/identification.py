@@ -100,6 +100,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba.extending import register_jitable
 
+from graspsim.controllers.estimation.state_ekf import EKFSettings
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 from graspsim.integrator import rk4_step
 
@@ -594,6 +595,10 @@ class JointEKFSettings:
     0.7 in ln: a factor 2 is one sigma, the 1/3..3 mismatch grid within 1.6 sigma)."""
     initial_covariance: tuple[float, ...] | None = None
     """The prior covariance of the log-parameters (2x2, or 3x3 with d), row-major; None: from initial_std."""
+    learn: bool = True
+    """False: learning off, the parameters' prior covariance and random walk are zero, so the
+    parameters stay at the model's and the filter is the state EKF of
+    :mod:`graspsim.controllers.estimation.state_ekf` with the velocity (a learner's known-model twin)."""
 
     def __post_init__(self) -> None:
         for name in ("input_std", "position_std", "velocity_std"):
@@ -601,6 +606,8 @@ class JointEKFSettings:
                 require_nonnegative(f"ekf.{name}", getattr(self, name))
         for name in ("min_input_std", "min_position_std", "min_velocity_std"):
             require_positive(f"ekf.{name}", getattr(self, name))
+        if not isinstance(self.learn, bool):
+            raise ConfigError("ekf.learn", self.learn, "allowed: true or false")
         if not isinstance(self.estimate_damping, bool):
             raise ConfigError("ekf.estimate_damping", self.estimate_damping, "allowed: true or false")
         for i, v in enumerate(self.walk_std):
@@ -616,6 +623,13 @@ class JointEKFSettings:
     @property
     def n_parameters(self) -> int:
         return 3 if self.estimate_damping else 2
+
+    def state_filter(self) -> EKFSettings:
+        """The state EKF that this filter is with learning off: the same assumed noise levels,
+        floors and initial state std, correcting with the velocity wherever it is measured."""
+        return EKFSettings(input_std=self.input_std, position_std=self.position_std, velocity_std=self.velocity_std,
+                           min_input_std=self.min_input_std, min_position_std=self.min_position_std,
+                           min_velocity_std=self.min_velocity_std, initial_std=tuple(self.initial_std[:2]))
 
 
 @dataclass(frozen=True)
@@ -766,7 +780,7 @@ def joint_ekf_params(scenario, settings: JointEKFSettings = JointEKFSettings()) 
     ep = np.zeros(EKF_PARAMS)
     ep[:HEAD] = (KIND_EKF, m, d, scenario.conventions.sample_period, peak, a, b, npar)
     ep[8:12] = (sw * sw, sp * sp, sv * sv, use_v)
-    ep[12:15] = np.square(st.walk_std)
+    ep[12:15] = np.square(st.walk_std) if st.learn else 0.0
     box = math.log(100.0)
     for i, v in enumerate((a, b, d)):
         ep[15 + 2 * i] = math.log(v) - box
@@ -776,7 +790,9 @@ def joint_ekf_params(scenario, settings: JointEKFSettings = JointEKFSettings()) 
     P = np.zeros((NMAX, NMAX))
     P[0, 0] = st.initial_std[0] ** 2
     P[1, 1] = st.initial_std[1] ** 2
-    if st.initial_covariance is not None:
+    if not st.learn:
+        pass  # the parameters known: no prior spread, no walk
+    elif st.initial_covariance is not None:
         P[2:2 + npar, 2:2 + npar] = _require_pd("ekf.initial_covariance", st.initial_covariance, npar)
     else:
         for i in range(npar):

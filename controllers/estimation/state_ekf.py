@@ -1,4 +1,4 @@
-"""An extended Kalman filter of the jaw state from the measured position alone (Eq. 2-3).
+"""An extended Kalman filter of the jaw state from what the scenario measures (Eq. 2-3).
 
 Model, discretised at the sample period dt (the control is held over it):
 
@@ -8,12 +8,18 @@ Model, discretised at the sample period dt (the control is held over it):
   linearisation A(x1) = [[0, 1], [-k(x1)/m, -d/m]], k = alpha beta exp(beta x1)
   (:func:`graspsim.tissue.tissue_stiffness`), and Q = sigma_w^2 G G^T for a force
   disturbance of std sigma_w held over the period, G = (dt^2 / (2m), dt/m);
-* measurement: y = x1 + v, v ~ N(0, sigma_p^2).
+* measurement: y1 = x1 + v_p, v_p ~ N(0, sigma_p^2) and, where the scenario measures it (the
+  ``position_velocity`` convention, the paper's), y2 = x2 + v_v, v_v ~ N(0, sigma_v^2), processed
+  one after the other (two scalar updates: the noises are independent). The velocity is used
+  by default wherever it is measured (``EKFSettings.use_velocity``): a filter that throws it away
+  is a handicapped baseline beside the joint EKF, which uses it. With learning off (zero prior
+  covariance and random walk of the parameters) the joint EKF of
+  :mod:`graspsim.controllers.estimation.identification` is this filter.
 
 Each sample the filter first corrects with y_k (giving x_hat_{k|k}), then predicts
 with u_k (x_hat_{k+1|k}). The filter state is the flat float64 array
 ``(x1, x2, P11, P12, P22)`` and its parameters
-``(m, d, alpha, beta, dt, sigma_w^2, sigma_p^2, peak_force)``, so the same
+``(m, d, alpha, beta, dt, sigma_w^2, sigma_p^2, peak_force, sigma_v^2, use_velocity)``, so the same
 ``register_jitable`` functions run in Python and inside the compiled loop
 (:data:`graspsim.controllers.core.laws.TABLE_EKF`).
 
@@ -34,7 +40,7 @@ RK4 step by O((A dt)^3) (~1e-10 at 0.1 ms). Q = sigma_w^2 G G^T, G = (dt^2/(2m),
 dt^2/(2m) dz_i'/dx2): the held force disturbance enters x2, x1 through it, and each z_i
 through its rate's dependence on x2. Filter state ``(x (nx), P (nx^2, row-major), scratch)``
 (:func:`ekf_n_layout`), parameters ``(m, d, dt, sigma_w^2, sigma_p^2, peak_force, model
-index, nx, prm...)``. The exponential belief keeps the specialised 2-state filter (its
+index, nx, FD step, sigma_v^2, use_velocity, prm...)``. The exponential belief keeps the specialised 2-state filter (its
 numbers bit for bit).
 """
 
@@ -45,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba.extending import register_jitable
 
-from graspsim.errors import require_nonnegative, require_positive
+from graspsim.errors import ConfigError, require_nonnegative, require_positive
 from graspsim.integrator import rk4_step
 from graspsim.tissue import tissue_stiffness
 from graspsim.tissues import dispatch
@@ -55,8 +61,9 @@ N_STATE = 5
 
 
 @register_jitable(inline="always")
-def ekf_correct(params, state, y1):
-    """Measurement update with the position ``y1`` [m], in place; returns nothing."""
+def ekf_correct(params, state, y1, y2):
+    """Measurement update with the position ``y1`` [m] and, if used and not NaN, the velocity
+    ``y2`` [m/s], in place; returns nothing."""
     r = params[6]
     x1, x2, p11, p12, p22 = state[0], state[1], state[2], state[3], state[4]
     s = p11 + r
@@ -68,6 +75,17 @@ def ekf_correct(params, state, y1):
     state[2] = p11 - k1 * p11
     state[3] = p12 - k1 * p12
     state[4] = p22 - k2 * p12
+    if params[9] > 0.5 and not np.isnan(y2):  # h = e_2: K = P e_2 / (P22 + r_v)
+        x1, x2, p11, p12, p22 = state[0], state[1], state[2], state[3], state[4]
+        s = p22 + params[8]
+        k1 = p12 / s
+        k2 = p22 / s
+        e = y2 - x2
+        state[0] = x1 + k1 * e
+        state[1] = x2 + k2 * e
+        state[2] = p11 - k1 * p12
+        state[3] = p12 - k1 * p22
+        state[4] = p22 - k2 * p22
 
 
 @register_jitable(inline="always")
@@ -108,10 +126,17 @@ class EKFSettings:
     """sigma_w: force disturbance in [N]; None: the scenario's input noise level."""
     position_std: float | None = None
     """sigma_p: position measurement noise in [m]; None: the scenario's output noise level."""
+    velocity_std: float | None = None
+    """sigma_v: velocity measurement noise in [m/s]; None: the scenario's output noise level."""
+    use_velocity: bool | None = None
+    """Correct with the measured velocity too; None: wherever the scenario measures it
+    (``position_velocity``); False: the position alone (the filter before the velocity was used)."""
     min_input_std: float = 0.05
     """Floor on sigma_w in [N] (0.1 % of 50 N): keeps the gain from collapsing to zero."""
     min_position_std: float = 1e-6
     """Floor on sigma_p in [m]: keeps the innovation variance positive without noise."""
+    min_velocity_std: float = 1e-6
+    """Floor on sigma_v in [m/s]."""
     initial_std: tuple[float, float] = (1e-6, 1e-6)
     """Std of the initial estimate (x1 [m], x2 [m/s]): Sec. V starts at rest at x(0) = 0, known."""
 
@@ -120,17 +145,35 @@ class EKFSettings:
             require_nonnegative("ekf.input_std", self.input_std)
         if self.position_std is not None:
             require_nonnegative("ekf.position_std", self.position_std)
+        if self.velocity_std is not None:
+            require_nonnegative("ekf.velocity_std", self.velocity_std)
+        if self.use_velocity is not None and not isinstance(self.use_velocity, bool):
+            raise ConfigError("ekf.use_velocity", self.use_velocity,
+                              "allowed: true, false or null (wherever the scenario measures it)")
         require_positive("ekf.min_input_std", self.min_input_std)
         require_positive("ekf.min_position_std", self.min_position_std)
+        require_positive("ekf.min_velocity_std", self.min_velocity_std)
         require_positive("ekf.initial_std[0]", self.initial_std[0])
         require_positive("ekf.initial_std[1]", self.initial_std[1])
 
     def resolve(self, scenario) -> tuple[float, float]:
         """(sigma_w [N], sigma_p [m]) for ``scenario``."""
+        return self.resolve_all(scenario)[:2]
+
+    def resolve_all(self, scenario) -> tuple[float, float, float, bool]:
+        """(sigma_w [N], sigma_p [m], sigma_v [m/s], use the velocity) for ``scenario``."""
         tis = scenario.belief  # noise scales of the model (its peak force is the actuator's)
-        sw = self.input_std if self.input_std is not None else scenario.noise.input_pct / 100 * tis.peak_force
-        sp = self.position_std if self.position_std is not None else scenario.noise.output_pct / 100 * tis.max_position
-        return max(sw, self.min_input_std), max(sp, self.min_position_std)
+        n = scenario.noise
+        sw = self.input_std if self.input_std is not None else n.input_pct / 100 * tis.peak_force
+        sp = self.position_std if self.position_std is not None else n.output_pct / 100 * tis.max_position
+        sv = self.velocity_std if self.velocity_std is not None else n.output_pct / 100 * tis.max_velocity
+        measured = scenario.conventions.measurement == "position_velocity"
+        use_v = measured if self.use_velocity is None else self.use_velocity
+        if use_v and not measured:
+            raise ConfigError("ekf.use_velocity", True,
+                              f"allowed: false when the scenario measures {scenario.conventions.measurement!r}")
+        return (max(sw, self.min_input_std), max(sp, self.min_position_std),
+                max(sv, self.min_velocity_std), bool(use_v))
 
 
 def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
@@ -141,9 +184,9 @@ def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
 
 def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     """The filter's parameter array for ``scenario`` (layout in the module docstring)."""
-    sw, sp = settings.resolve(scenario)
+    sw, sp, sv, use_v = settings.resolve_all(scenario)
     m, d, a, b, peak = scenario.belief.as_array()  # the model, never the plant (presets)
-    return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak])
+    return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak, sv**2, float(use_v)])
 
 
 class _Filter:
@@ -153,18 +196,19 @@ class _Filter:
     nx = 2
     _correct = _predict = None  # the filter's register_jitable functions, set by each subclass
 
-    def correct(self, y1: float) -> np.ndarray:
-        """Measurement update with the position ``y1`` [m]; returns x_hat_{k|k} (nx,)."""
-        type(self)._correct(self.params, self.state, float(y1))
+    def correct(self, y1: float, y2: float = float("nan")) -> np.ndarray:
+        """Measurement update with the position ``y1`` [m] (and the velocity ``y2`` [m/s], used if
+        the filter uses it and it is not NaN); returns x_hat_{k|k} (nx,)."""
+        type(self)._correct(self.params, self.state, float(y1), float(y2))
         return self.state[: self.nx].copy()
 
     def predict(self, u: float) -> None:
         """Time update under the commanded force ``u`` [N] held over one sample."""
         type(self)._predict(self.params, self.state, float(u))
 
-    def update(self, y1: float, u: float) -> np.ndarray:
-        """correct(y1) then predict(u); returns the filtered estimate x_hat_{k|k} (nx,)."""
-        x = self.correct(y1)
+    def update(self, y1: float, u: float, y2: float = float("nan")) -> np.ndarray:
+        """correct(y1, y2) then predict(u); returns the filtered estimate x_hat_{k|k} (nx,)."""
+        x = self.correct(y1, y2)
         self.predict(u)
         return x
 
@@ -192,36 +236,43 @@ class ExtendedKalmanFilter(_Filter):
         s = self.state
         return np.array([[s[2], s[3]], [s[3], s[4]]])
 
-    def filter(self, y1: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Run over a record: (x_hat_{k|k} (N, 2), P_{k|k} (N, 2, 2)) from positions and commands (N,)."""
+    def filter(self, y1: np.ndarray, u: np.ndarray, y2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Run over a record: (x_hat_{k|k} (N, 2), P_{k|k} (N, 2, 2)) from positions, commands and
+        (optionally) velocities (N,)."""
         n = len(y1)
         xs = np.zeros((n, 2))
         Ps = np.zeros((n, 2, 2))
-        _filter_loop(self.params, self.state, np.asarray(y1, float), np.asarray(u, float), xs, Ps)
+        _filter_loop(self.params, self.state, np.asarray(y1, float), _velocities(y2, n), np.asarray(u, float),
+                     xs, Ps)
         return xs, Ps
 
 
+def _velocities(y2, n: int) -> np.ndarray:
+    return np.full(n, np.nan) if y2 is None else np.asarray(y2, float)
+
+
 def filter_record(
-    params: np.ndarray, initial: np.ndarray, y1: np.ndarray, u: np.ndarray
+    params: np.ndarray, initial: np.ndarray, y1: np.ndarray, u: np.ndarray, y2: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Replay a filter over a recorded run: (x_hat_{k|k} (N, 2), P_{k|k} (N, 2, 2)).
 
     ``params`` and ``initial`` are the filter's parameter array and its state at k = 0 (layout in
-    the module docstring), ``y1`` the measured positions [m] and ``u`` the commands [N], (N,). The
+    the module docstring), ``y1`` the measured positions [m], ``u`` the commands [N] and ``y2`` the
+    measured velocities [m/s] (None: not measured), (N,). The
     same correct/predict functions on the same inputs as the closed loop's law: the estimate the
     controller had at every sample.
     """
     n = len(y1)
     xs = np.zeros((n, 2))
     Ps = np.zeros((n, 2, 2))
-    _filter_loop(np.asarray(params, float), np.array(initial, float), np.asarray(y1, float), np.asarray(u, float),
-                 xs, Ps)
+    _filter_loop(np.asarray(params, float), np.array(initial, float), np.asarray(y1, float), _velocities(y2, n),
+                 np.asarray(u, float), xs, Ps)
     return xs, Ps
 
 
-def _filter_loop_py(params, state, y1, u, xs, Ps):
+def _filter_loop_py(params, state, y1, y2, u, xs, Ps):
     for k in range(y1.shape[0]):
-        ekf_correct(params, state, y1[k])
+        ekf_correct(params, state, y1[k], y2[k])
         xs[k, 0] = state[0]
         xs[k, 1] = state[1]
         Ps[k, 0, 0] = state[2]
@@ -252,8 +303,9 @@ FD_STEP = 1e-6
 """Relative step of the central differences of the model's force and rates (module docstring)."""
 INITIAL_INTERNAL_STD = 1e-6
 """Std of the initial internal states (their units, N for QLV): the tissue starts at rest, known."""
-EKF_N_HEADER = 9
-"""Parameters before the model's packed ``prm``: m, d, dt, sigma_w^2, sigma_p^2, peak, model, nx, FD step."""
+EKF_N_HEADER = 11
+"""Parameters before the model's packed ``prm``: m, d, dt, sigma_w^2, sigma_p^2, peak, model, nx, FD step,
+sigma_v^2, use_velocity."""
 
 
 def ekf_n_layout(nx: int) -> int:
@@ -262,23 +314,31 @@ def ekf_n_layout(nx: int) -> int:
 
 
 @register_jitable
-def ekf_n_correct(params, state, y1):
-    """Measurement update of the n-state filter with the position ``y1`` [m], in place."""
+def _ekf_n_scalar_update(params, state, i, y, r):
+    """Measurement update of the n-state filter with y = x_i + noise of variance r, in place."""
     nx = int(params[7])
-    r = params[4]
     po = nx  # P, row-major
-    row = nx + nx * nx + 5 * nx + 3 * nx * nx  # scratch: P's first row before the update
-    s = state[po] + r
-    e = y1 - state[0]
+    row = nx + nx * nx + 5 * nx + 3 * nx * nx  # scratch: P's row i before the update
+    s = state[po + i * nx + i] + r
+    e = y - state[i]
     for j in range(nx):
-        state[row + j] = state[po + j]
-    for i in range(nx):
-        k = state[row + i] / s  # P_i0 = P_0i before the update (P is symmetric)
-        state[i] = state[i] + k * e
-        for j in range(i, nx):
-            v = state[po + i * nx + j] - k * state[row + j]
-            state[po + i * nx + j] = v
-            state[po + j * nx + i] = v
+        state[row + j] = state[po + i * nx + j]
+    for a in range(nx):
+        k = state[row + a] / s  # P_ai = P_ia before the update (P is symmetric)
+        state[a] = state[a] + k * e
+        for j in range(a, nx):
+            v = state[po + a * nx + j] - k * state[row + j]
+            state[po + a * nx + j] = v
+            state[po + j * nx + a] = v
+
+
+@register_jitable
+def ekf_n_correct(params, state, y1, y2):
+    """Measurement update of the n-state filter with the position ``y1`` [m] and, if used and not
+    NaN, the velocity ``y2`` [m/s], in place."""
+    _ekf_n_scalar_update(params, state, 0, y1, params[4])
+    if params[10] > 0.5 and not np.isnan(y2):
+        _ekf_n_scalar_update(params, state, 1, y2, params[9])
 
 
 @register_jitable
@@ -347,11 +407,11 @@ def ekf_n_predict(params, state, u):
 
 def ekf_n_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     """The n-state filter's parameters for ``scenario``'s belief (any :mod:`graspsim.tissues` model)."""
-    sw, sp = settings.resolve(scenario)
+    sw, sp, sv, use_v = settings.resolve_all(scenario)
     rec = scenario.belief_record
     m, d, _, _, peak = scenario.belief.as_array()  # the model, never the plant (presets)
     head = [m, d, scenario.conventions.sample_period, sw**2, sp**2, peak,
-            float(dispatch.index_of(rec)), float(2 + rec.n_internal), FD_STEP]
+            float(dispatch.index_of(rec)), float(2 + rec.n_internal), FD_STEP, sv**2, float(use_v)]
     return np.concatenate([np.array(head, dtype=np.float64), rec.packed()])
 
 

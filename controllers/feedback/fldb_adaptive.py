@@ -22,7 +22,7 @@ and both backends. Layout handed to it: ``params = (m, a1, a2, a3, 0, state_feed
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -95,6 +95,17 @@ class AdaptiveFLDB(Controller):
     def coefficients(self) -> tuple[float, float, float]:
         """(a1, a2, a3) of Eq. 11."""
         return deadbeat_coefficients(self.settling_time)
+
+    def known_model_twin(self) -> Controller:
+        """Learning off, the same information: with the measured state fed back, ``fldb`` at the
+        same settling time (Eq. 8 on the model; the estimator's only job was the parameters);
+        with the EKF's state, this controller with the joint EKF's learning off and no probe."""
+        if self.state_feedback == "measurement":
+            from graspsim.controllers.feedback.fldb import FLDB
+
+            return FLDB(settling_time=self.settling_time)
+        return AdaptiveFLDB(settling_time=self.settling_time, estimator="ekf", ekf=replace(self.ekf, learn=False),
+                            state_feedback=self.state_feedback)
 
     def check(self, scenario) -> None:
         conv = scenario.conventions

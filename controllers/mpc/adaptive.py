@@ -65,15 +65,23 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
             raise ConfigError("ekf", ekf, "allowed: a JointEKFSettings")
         if not isinstance(adapt, bool):
             raise ConfigError("adapt", adapt, "allowed: true or false")
-        MPC.__init__(self, prediction_horizon=prediction_horizon, applied_horizon=applied_horizon,
-                     control_interval=control_interval, control=control, feedforward=feedforward,
-                     input_limit=input_limit, terminal_weights=terminal_weights, estimator="ekf",
-                     ekf=EKFSettings(), warm_start=warm_start, degree=degree, scheme=scheme, tol=tol,
-                     max_iter=max_iter, solver=solver, mode="converged")
+        self._plan_options = dict(prediction_horizon=prediction_horizon, applied_horizon=applied_horizon,
+                                  control_interval=control_interval, control=control, feedforward=feedforward,
+                                  input_limit=input_limit, terminal_weights=terminal_weights,
+                                  warm_start=warm_start, degree=degree, scheme=scheme, tol=tol,
+                                  max_iter=max_iter, solver=solver, mode="converged")
+        MPC.__init__(self, estimator="ekf", ekf=EKFSettings(), **self._plan_options)
         self.joint_ekf = ekf  # the joint EKF's settings (``self.ekf``, MPC's state-only EKF, is unused)
         self.adapt = adapt
         self._estimator_params = np.zeros(0)
         self._initial = np.zeros(0)
+
+    def known_model_twin(self) -> MPC:
+        """``mpc`` with this controller's plan options (the same re-plan interval, horizon, solver)
+        and the state EKF of the joint EKF's settings, using the velocity where it is measured:
+        the joint EKF with learning off (``tests/test_estimators.py`` checks the two equal), on
+        any believed tissue model (a QLV truth too)."""
+        return MPC(estimator="ekf", ekf=self.joint_ekf.state_filter(), **self._plan_options)
 
     def check(self, scenario) -> None:
         super().check(scenario)

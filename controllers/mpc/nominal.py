@@ -56,8 +56,9 @@ against the other controllers matches the paper's in all four conditions:
 * ``"measurement"``: the measured (position, velocity) y_k (needs the
   ``position_velocity`` measurement convention); a belief with internal states takes them
   from the previous plan's prediction at the re-plan time (the first plan: at rest);
-* ``"ekf"``: the extended Kalman filter of :mod:`graspsim.controllers.estimation.state_ekf` on the
-  position alone; it runs at every sample in both loops through the law
+* ``"ekf"``: the extended Kalman filter of :mod:`graspsim.controllers.estimation.state_ekf` on what
+  the scenario measures (the position and, where measured, the velocity); it runs at every sample
+  in both loops through the law
   :data:`graspsim.controllers.core.laws.TABLE_EKF` (the n-state filter, ``TABLE_EKF_TISSUE``, for a
   belief other than the exponential), and at a re-plan sample the plan starts from
   its corrected estimate x_hat_{k|k} = (x1, x2, z_1..z_n).
@@ -328,7 +329,7 @@ class MPC(Controller):
         """
         if self.estimator == "ekf":
             s = self._state.copy()  # the law applies this very correction at this sample
-            self._correct(self._params, s, float(y[0]))
+            self._correct(self._params, s, float(y[0]), float(y[1]) if len(y) > 1 else float("nan"))
             return s[:self._nx]  # (x1, x2, z): the n-state filter's estimate of the model's state
         x = np.array([y[0], y[1]], dtype=float)
         pr = self._model_problem

@@ -413,6 +413,7 @@ class RobustMPC(JointEKFEstimate, MPC):
                  scheme: str = "radau", tol: float = 1e-10, max_iter: int = 100,
                  tree_fallback: bool = True, tree_solver: str = "sqp", adapt: bool = False,
                  scenario_sigmas: float | None = 2.0) -> None:
+        self._init_options = {k: v for k, v in locals().items() if k != "self"}  # for the twin
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
         if not isinstance(adapt, bool):
             raise ConfigError("adapt", adapt, "allowed: true or false")
@@ -443,6 +444,16 @@ class RobustMPC(JointEKFEstimate, MPC):
         self.estimator = estimator
         self.scenario_scale = tuple(float(v) for v in scenario_scale)
         self.scenario_points = scenario_points
+
+    def known_model_twin(self) -> "RobustMPC | None":
+        """With the joint EKF (``mpc-robust-adaptive``): the same tree controller, its tree fixed on
+        the grid about the model (no re-centring) and its state from the joint EKF with learning
+        off (the state EKF of the same settings, with the velocity where measured); with the state
+        EKF or the measurement it learns nothing (None)."""
+        if self.estimator != "joint_ekf":
+            return None
+        return RobustMPC(**{**self._init_options, "estimator": "ekf", "ekf": self.joint_ekf.state_filter(),
+                            "adapt": False})
 
     def check(self, scenario) -> None:
         super().check(scenario)

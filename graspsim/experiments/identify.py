@@ -9,6 +9,11 @@ sample. Reported per run:
 * the convergence time: the first time after which alpha and beta both stay within
   ``tolerance`` (5 %) of the truth until the end (None: never);
 * whether the truth stays inside the estimator's +-2 sigma band (the fraction of samples);
+* the joint EKF's consistency: its NEES (:func:`graspsim.experiments.stats.nees`) of the state
+  (x1, x2), of the parameters (ln alpha, ln beta) and of both, per sample, and per noise level
+  its average over the seeds (ANEES) against the chi-square interval of a consistent filter:
+  the fraction of samples inside it, and the time-mean ANEES (n for a consistent filter, far
+  below n when its bands are too wide);
 * the final estimates with their sigma, and J;
 * with a probe (:class:`~graspsim.controllers.estimation.identification.ProbeSettings`), the same run
   without it: the probe's cost in J, J_probe - J_no_probe, on the same noise.
@@ -27,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import make
-from graspsim.controllers.estimation.identification import ProbeSettings, replay
+from graspsim.controllers.estimation.identification import KIND_EKF, ProbeSettings, log_covariances, replay
+from graspsim.experiments.stats import anees_band, nees
 from graspsim.presets import Scenario
 from graspsim.runner import run
 
@@ -49,7 +55,8 @@ def one_run(scenario: Scenario, options: dict[str, Any], *, tolerance: float = 0
     ctrl = make("fldb-adaptive", **options)
     r = run(ctrl, scenario, backend=backend)
     ep, s0 = ctrl.estimator_arrays
-    rep = replay(ep, s0, r.y, r.u_cmd)
+    joint = ep[0] == KIND_EKF
+    rep = replay(ep, s0, r.y, r.u_cmd, keep_state=joint)
     n = r.u_cmd.shape[0]
     t = r.t[:n]
     est = rep["estimate"][:, :2]
@@ -63,8 +70,40 @@ def one_run(scenario: Scenario, options: dict[str, Any], *, tolerance: float = 0
         "covered_2sigma": {"alpha": float(covered[0]), "beta": float(covered[1])},
         "final": r.controller_info["estimates"],
     }
+    if joint:
+        out["nees_series"] = _nees_series(rep["raw"], ep, r.x[:n], truth)
+        out["nees"] = {k: float(np.mean(v)) for k, v in out["nees_series"].items()}
     if keep:
         out["series"] = {"t": t, "estimate": est, "sigma": sig, "x1": r.x[:n, 0], "x1r": r.x_ref[:n, 0]}
+    return out
+
+
+NEES_BLOCKS = {"state": slice(0, 2), "parameters": slice(2, 4), "joint": slice(0, 4)}
+"""The joint EKF's blocks whose NEES is reported: (x1, x2), (ln alpha, ln beta), all four."""
+NEES_EVERY = 100
+"""Every how many samples the NEES is kept (2000 samples of the 20-s grasp at 0.1 ms)."""
+
+
+def _nees_series(raw: np.ndarray, params: np.ndarray, x: np.ndarray, truth) -> dict[str, np.ndarray]:
+    """NEES per block of the joint EKF's corrected state at every NEES_EVERY-th sample."""
+    raw = raw[::NEES_EVERY]
+    P = log_covariances(raw, params)
+    err = np.column_stack([raw[:, 0] - x[::NEES_EVERY, 0], raw[:, 1] - x[::NEES_EVERY, 1],
+                           raw[:, 2] - np.log(truth[0]), raw[:, 3] - np.log(truth[1])])
+    return {name: nees(err[:, blk], P[:, blk, blk]) for name, blk in NEES_BLOCKS.items()}
+
+
+def nees_summary(runs: Sequence[dict[str, Any]], confidence: float = 0.95) -> dict[str, Any]:
+    """Per block: the time-mean ANEES over ``runs``, its dimension, the interval of a consistent
+    filter (:func:`anees_band`) and the fraction of samples whose ANEES lies inside it."""
+    out = {}
+    for name, blk in NEES_BLOCKS.items():
+        dim = blk.stop - blk.start
+        anees = np.mean([r["nees_series"][name] for r in runs], axis=0)
+        lo, hi = anees_band(dim, len(runs), confidence)
+        out[name] = {"dimension": dim, "mean_anees": float(np.mean(anees)), "band": [lo, hi],
+                     "inside": float(np.mean((anees >= lo) & (anees <= hi))),
+                     "below": float(np.mean(anees < lo)), "above": float(np.mean(anees > hi))}
     return out
 
 
@@ -93,6 +132,9 @@ def study(scenario: Scenario, *, estimator: str = "ekf", noise_levels: Sequence[
             if i == 0:
                 series[lvl] = rec.pop("series")
             runs.append(rec)
+        nees_part = {"nees": nees_summary(runs)} if runs and "nees_series" in runs[0] else {}
+        for rec in runs:
+            rec.pop("nees_series", None)
         times = [r["convergence_time_s"] for r in runs]
         done = [x for x in times if x is not None]
         levels.append({
@@ -103,6 +145,7 @@ def study(scenario: Scenario, *, estimator: str = "ekf", noise_levels: Sequence[
             "max_convergence_s": max(done) if len(done) == len(times) else None,
             "mean_J": float(np.mean([r["J"] for r in runs])),
             **({"mean_probe_cost_J": float(np.mean([r["probe_cost_J"] for r in runs]))} if probed else {}),
+            **nees_part,
         })
     config = {"scenario": scenario.as_dict(), "estimator": estimator,
               "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
@@ -172,6 +215,15 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
         pc = f"{lvl['mean_probe_cost_J']:.3e}" if "mean_probe_cost_J" in lvl else "-"
         lines.append(f"{lvl['noise_pct']:7g}  {lvl['converged']:>2d}/{len(lvl['runs']):<2d}          {med:<24s}  "
                      f"{cov[0]:.2f} / {cov[1]:.2f}       {lvl['mean_J']:.3e}  {pc}")
+    if any("nees" in lvl for lvl in result["levels"]):
+        lines += ["", "joint EKF consistency: ANEES over the seeds (n for a consistent filter), "
+                      "fraction of samples inside its 95 % chi-square interval",
+                  "noise %  state (n=2)        parameters (n=2)   joint (n=4)"]
+        for lvl in result["levels"]:
+            if "nees" in lvl:
+                cells = [f"{lvl['nees'][b]['mean_anees']:8.3g} {lvl['nees'][b]['inside']:5.0%}    "
+                         for b in NEES_BLOCKS]
+                lines.append(f"{lvl['noise_pct']:7g}  " + "".join(cells))
     return lines
 
 
@@ -180,4 +232,4 @@ def jsonable(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k != "series"}
 
 
-__all__ = ["convergence_time", "figure", "jsonable", "one_run", "study", "summary_lines"]
+__all__ = ["convergence_time", "figure", "jsonable", "nees_summary", "one_run", "study", "summary_lines"]

@@ -209,10 +209,11 @@ def family(name: str) -> str | None:
 
 def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES,
                   *, factor: float = noisemap.NEAR_FACTOR) -> dict[str, Any]:
-    """Per learning controller X of family F (:func:`family`) run beside the known-model
-    ``F@model=truth`` (and the nominal ``F``, if run), per cell, by mean J:
+    """Per learning controller X of family F (:func:`family`) run beside its known-model twin
+    ``X@model=truth`` (the learner with its learning off and the same information; else the
+    family's ``F@model=truth``) and the nominal ``F``, if run, per cell, by mean J:
 
-    * ``ratio`` = J(X) / J(F@model=truth); the goal's first half: ratio <= ``factor`` (1.1: within 10 %);
+    * ``ratio`` = J(X) / J(known); the goal's first half: ratio <= ``factor`` (1.1: within 10 %);
     * where the nominal loses more than 10 % (J(F) / J(F@model=truth) > factor, or it diverged), the
       second half: J(X) < J(F).
 
@@ -223,7 +224,10 @@ def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple
     out: dict[str, Any] = {}
     for n in controllers:
         fam = family(n)
-        known = f"{fam}@model=truth" if fam else None
+        if not fam or "@model=truth" in n:  # not a learner, or a known-model baseline (a twin)
+            continue
+        twin = f"{n}@model=truth"
+        known = twin if twin in controllers else f"{fam}@model=truth"
         if known not in controllers:
             continue
         nominal = fam if fam in controllers else None
@@ -236,7 +240,7 @@ def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple
             rows.append(row)
         finite = [r["ratio"] for r in rows if math.isfinite(r["ratio"])]
         worst = max(rows, key=lambda r: r["ratio"] if not math.isnan(r["ratio"]) else -1.0)
-        entry = {"known": known, "nominal": nominal, "factor": factor, "cells": len(rows),
+        entry = {"known": known, "twin": known == twin, "nominal": nominal, "factor": factor, "cells": len(rows),
                  "within": sum(r["ratio"] <= factor for r in rows),
                  "failed_cells": [[r[ax], r[ay]] for r in rows if not r["ratio"] <= factor],
                  "median_ratio": float(np.median(finite)) if finite else math.nan,

@@ -56,9 +56,13 @@ class ControllerSpec:
         return cls(name, tuple(options.items()), label)
 
     def make(self):
+        """The controller; with ``@model=truth``, a learner's known-model twin
+        (:meth:`~graspsim.controllers.core.base.Controller.known_model_twin`)."""
         from graspsim.controllers import make
 
-        return make(self.name, **dict(self.options))
+        controller = make(self.name, **dict(self.options))
+        twin = controller.known_model_twin() if self.knows_truth else None
+        return controller if twin is None else twin
 
     def as_dict(self) -> dict[str, Any]:
         return {"name": self.name, "options": dict(self.options), "label": self.label,

@@ -18,6 +18,11 @@
   ``factor * J_best - J_candidate > 0`` on their common seeds (one controller
   best or within 10 % of the best everywhere). With n seeds the smallest one-sided p
   is 1 / 2^n (1e-3 at 10 seeds).
+* :func:`nees` and :func:`anees_band`: a filter's normalized estimation error squared,
+  e^T P^-1 e, per sample, and the two-sided chi-square interval of its average over M runs
+  (Bar-Shalom, Li, Kirubarajan, *Estimation with Applications to Tracking and Navigation*,
+  Sec. 5.4): a consistent filter's average NEES of an n-vector is n, inside the interval
+  at the interval's rate.
 """
 
 from __future__ import annotations
@@ -170,3 +175,19 @@ def near_test(candidate: Sequence[float], best: Sequence[float], *, factor: floa
 def ranking(means: Mapping[str, float]) -> list[str]:
     """Names sorted by mean J, best (lowest) first; ties by name."""
     return sorted(means, key=lambda n: (means[n], n))
+
+
+def nees(errors: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """e_k^T P_k^-1 e_k per sample: ``errors`` (N, n) = estimate - truth, ``covariances`` (N, n, n)."""
+    e = np.asarray(errors, float)
+    P = np.asarray(covariances, float)
+    return np.einsum("ki,ki->k", e, np.linalg.solve(P, e[..., None])[..., 0])
+
+
+def anees_band(n: int, runs: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The interval that the average NEES of an n-vector over ``runs`` independent runs lies in,
+    for a consistent filter, with probability ``confidence``: chi2(n runs) quantiles / runs."""
+    from scipy.stats import chi2
+
+    lo, hi = chi2.ppf([(1 - confidence) / 2, (1 + confidence) / 2], n * runs)
+    return float(lo / runs), float(hi / runs)

@@ -448,7 +448,8 @@ def estimates(rollout) -> tuple[np.ndarray, np.ndarray]:
     from graspsim.controllers.estimation.state_ekf import filter_record
 
     tr = rollout.trace
-    return filter_record(tr["ekf_params"], tr["ekf_initial_state"], rollout.y[:, 0], rollout.u_cmd)
+    return filter_record(tr["ekf_params"], tr["ekf_initial_state"], rollout.y[:, 0], rollout.u_cmd,
+                         rollout.y[:, 1])
 
 
 # --------------------------------------------------------------------------- reading back
