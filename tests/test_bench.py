@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from graspsim import bench
+from graspsim.bench import TARGETS, over_floors, timings
 from graspsim.bench import runs as bench_runs
 from graspsim.cli import main
 from graspsim.errors import SimulationDiverged
@@ -147,6 +148,18 @@ def bench_implausibilities(rep: dict, *, ram_mib: float) -> list[str]:
         cpu = rep.get(f"{name}_cpu_s")
         if cpu is not None:  # the tree's CPU time fits in its wall time on every core (5 % for the sampling)
             need(0 < cpu <= wall * rep["machine"]["cpu_count"] * 1.05, f"{name}_cpu_s = {cpu} > wall x cores")
+    if "over_floors" in rep:  # not in older reports
+        of = rep["over_floors"]
+        mj, rk4 = rep["mujoco_step_floor_run_s"], rep["ode_step_floor_run_s"]
+        need(_positive(rk4) and rk4 < rep["ode_run_s"]["feedforward"] * 1.5,
+             f"ode_step_floor_run_s = {rk4} is not in (0, the feedforward's compiled run x 1.5]")
+        for path, r in of["ratios"].items():
+            ok = (math.isclose(r["over_mj_step"], r["s"] / mj, rel_tol=1e-12)
+                  and math.isclose(r["over_ode_rk4"], r["s"] / rk4, rel_tol=1e-12))
+            need(ok, f"over_floors.{path} is not t / floor")
+        for path, t in of["targets"].items():
+            need(math.isclose(t["target"], TARGETS[path] * mj / of["reference_mj_step_s"], rel_tol=1e-12)
+                 and t["met"] == (t["value"] <= t["target"]), f"over_floors target {path} is not scaled by the floor")
     return bad
 
 
@@ -201,3 +214,23 @@ def test_a_measured_command_is_within_its_outer_wall_time_and_the_machine():
     assert m["exit"] == 0 and 0 < m["wall_s"] <= outer
     assert 0 < m["cpu_s"] <= m["wall_s"] * os.cpu_count() * 1.05
     assert 0 < m["peak_pss_mib"] <= m["peak_rss_mib"] < _ram_mib()
+
+
+def test_timings_are_the_durations_of_a_report_in_seconds():
+    """The figures that travel: every *_s / *_ms / *_us number (or dict of them) in seconds, but the
+    grasp's settings and the floors; each over both floors; the targets scaled by the mj_step floor."""
+    rep = {"t_final_s": 20.0, "sample_period_s": 1e-4, "mpc_applied_horizon_s": 0.01,
+           "ode_run_s": {"pid": 0.02}, "mpc_solve_ms": {"median": 1.6, "p99": 3.0, "n_solves": 2000,
+                                                      "cost_rel_diff": 1e-10, "prediction_horizon_s": 1.0,
+                                                      "target_p99_ms": 1.0},
+           "env_step_us": {"gym_make": 8.0}, "map_wall_s": 150.0, "batch_runs_per_s": {"1": 20.0},
+           "mujoco_step_floor_run_s": 1.66, "ode_step_floor_run_s": 0.01}
+    assert timings(rep) == {"ode_run_s.pid": 0.02, "mpc_solve_ms.median": 1.6e-3, "mpc_solve_ms.p99": 3.0e-3,
+                            "env_step_us.gym_make": 8.0e-6, "map_wall_s": 150.0}
+    of = over_floors(rep)
+    assert of["ratios"]["map_wall_s"] == {"s": 150.0, "over_mj_step": 150.0 / 1.66, "over_ode_rk4": 150.0 / 0.01}
+    # this machine's floor is twice the reference's: every target doubles
+    assert of["targets"]["map_wall_s"] == {"value": 150.0, "target": pytest.approx(240.0, rel=1e-15), "met": True}
+    assert of["targets"]["mpc_solve_ms.median"] == {"value": 1.6, "target": pytest.approx(3.0, rel=1e-15),
+                                                    "met": True}
+    assert "mpc_rti_solve_ms.p99" not in of["targets"]  # not in this report

@@ -47,6 +47,14 @@ def test_at_model_truth_a_learner_runs_its_twin():
     est = _spec("fldb-adaptive@state_feedback=estimate@model=truth").make()
     assert type(est) is AdaptiveFLDB and est.ekf.learn is False and est.probe.signal == "none"
 
+    # mpc-adaptive's defaults re-plan every 10 ms to convergence: its twin is mpc_fast, option for option
+    twin, fast = _spec("mpc-adaptive@model=truth").make(), _spec("mpc_fast@model=truth").make()
+    def settings(c):
+        return {k: v for k, v in c.info().items() if k != "name"}
+
+    assert settings(twin) == settings(fast)
+    assert twin.transcription == fast.transcription
+
     rob = _spec("mpc-robust-adaptive@model=truth").make()
     assert type(rob) is RobustMPC and rob.estimator == "ekf" and rob.adapt is False
     assert rob.applied_horizon == 0.1  # mpc-robust-adaptive's re-plan interval, not mpc-robust's 1 s

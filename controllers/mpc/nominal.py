@@ -50,7 +50,7 @@ State estimate at re-plan (``estimator``; the paper: "acquired by either
 measurements or calculations"). The default is the EKF: re-planning from the raw
 noisy measurement makes each plan chase the noise in its initial state, and its
 5 %-output-noise cost comes out 50-80x the paper's (4.7e-2 against 6.2e-4), while
-with the EKF MPC's costs fall within 0.44-1.02x of the paper's and its ranking
+with the EKF MPC's costs fall within 0.44-0.95x of the paper's and its ranking
 against the other controllers matches the paper's in all four conditions:
 
 * ``"measurement"``: the measured (position, velocity) y_k (needs the

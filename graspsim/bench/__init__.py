@@ -18,11 +18,12 @@ from graspsim.bench.runs import (
     controller_runs,
     learning_runs,
     mujoco_step_floor,
+    ode_step_floor,
     protocol_runs,
     tissue_runs,
 )
 from graspsim.bench.solves import do_mpc_comparison, mpc_learning_solves, mpc_rti_solves, mpc_solves, rti_qp_variants
-from graspsim.bench.timing import FEEDBACK, QUICK_REFERENCE, BenchFailed, machine
+from graspsim.bench.timing import FEEDBACK, QUICK_REFERENCE, TARGETS, BenchFailed, machine, over_floors, timings
 from graspsim.experiments.outputs import versions
 from graspsim.presets import Scenario
 
@@ -39,6 +40,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
         k: out["python_loop_run_s"][k] / out["ode_run_s"][k] for k in out["python_loop_run_s"]}
     out["mujoco_over_ode"] = {k: out["mujoco_run_s"][k] / out["ode_run_s"][k] for k in out["ode_run_s"]}
     out["mujoco_step_floor_run_s"] = mujoco_step_floor(scenario)
+    out["ode_step_floor_run_s"] = ode_step_floor(scenario)
     out["python_callback_over_native"] = {
         k: out["mujoco_python_callback_run_s"][k] / out["mujoco_run_s"][k] for k in out["mujoco_run_s"]}
     out.update(tissue_runs(scenario, repeats=repeats))
@@ -77,6 +79,7 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
                             f"{name}_peak_mib": m["peak_rss_mib"],
                             f"{name}_peak_pss_mib": m["peak_pss_mib"], f"{name}_exit": m["exit"],
                             f"{name}_memory_at_peak": m["at_peak"], f"{name}_load_average": m["load_average"]})
+    out["over_floors"] = over_floors(out)  # every timing as a ratio to this machine's floors
     out["machine"] = machine()
     out["versions"] = versions()  # the same record as every sweep's results.json
     return out
@@ -88,7 +91,8 @@ REQUIRED_KEYS = ("ode_run_s", "python_loop_run_s", "mujoco_run_s", "mujoco_pytho
                  "batch_runs_per_s", "mpc_solve_ms", "mpc_10ms_run_wall_s",
                  "mpc_rti_solve_ms", "mpc_1ms_run_wall_s", "do_mpc", "reproduce_wall_s",
                  "reproduce_peak_mib", "map_wall_s", "map_peak_mib", "mismatch_wall_s", "mismatch_peak_mib",
-                 "qlv_over_exponential", "machine", "versions")
+                 "qlv_over_exponential", "mujoco_step_floor_run_s", "ode_step_floor_run_s", "over_floors",
+                 "machine", "versions")
 """Top-level keys of the benchmark's JSON."""
 
 
@@ -96,7 +100,7 @@ __all__ = [
     "COMMANDS", "FEEDBACK", "MEMORY_SAMPLE_S", "QUICK_REFERENCE", "REQUIRED_KEYS", "BenchFailed", "adaptive_runs",
     "batch_rates", "bench", "command_cost", "controller_runs", "learning_runs", "do_mpc_comparison", "machine",
     "measure_command",
-    "mpc_learning_solves", "mpc_rti_solves", "mpc_solves", "mujoco_step_floor", "protocol_runs", "rti_qp_variants",
-    "tissue_runs",
+    "mpc_learning_solves", "mpc_rti_solves", "mpc_solves", "mujoco_step_floor", "ode_step_floor", "over_floors",
+    "protocol_runs", "rti_qp_variants", "TARGETS", "timings", "tissue_runs",
     "tree_memory",
 ]

@@ -68,6 +68,28 @@ def mujoco_step_floor(scenario: Scenario) -> float:
 
     return _median_time(go, 3, "bare mj_step floor")
 
+def ode_step_floor(scenario: Scenario) -> float:
+    """Seconds for one run's worth of the ODE plant's compiled RK4 steps under a held force table
+    (the ``TABLE`` law, no noise, no controller work): what the compiled loop costs by itself on the
+    analytic plant, the ODE backend's floor (its twin of :func:`mujoco_step_floor`)."""
+    from graspsim.controllers.core import laws
+    from graspsim.fastloop import segment_for
+    from graspsim.plants import make_plant
+
+    plant = make_plant("ode", scenario)
+    n = scenario.n_samples
+    z = np.zeros(n)
+    table = np.full((n, 1), 0.5 * scenario.tissue.peak_force)
+
+    def go():
+        plant.reset((0.0, 0.0))
+        kind, plant_tuple, x = plant.compiled_step()
+        segment_for(kind, plant)(laws.TABLE, z[:1], z[:1], table, 0, n, x, z, z, z, True, 1.0, plant_tuple,
+                                 np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
+
+    return _median_time(go, 5, "bare ODE RK4 floor")
+
+
 def tissue_runs(scenario: Scenario, *, repeats: int, controller: str = "fldb") -> dict[str, Any]:
     """Seconds per compiled closed-loop run on the 4-state ``qlv`` plant beside the exponential's.
 

@@ -66,3 +66,61 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return info
+
+
+REFERENCE_FLOOR_S = 0.83
+"""The bare ``mj_step`` run (20 s at 0.1 ms) of the machine on which the speed targets were set."""
+
+TARGETS = {"map_wall_s": 120.0, "mpc_solve_ms.median": 1.5, "mpc_rti_solve_ms.p99": 0.5, "mpc_1ms_run_wall_s": 10.0}
+"""Speed targets on the reference machine (:data:`REFERENCE_FLOOR_S`), in each figure's own unit;
+on another machine each is scaled by its ``mj_step`` floor over the reference's."""
+
+_UNITS = {"_s": 1.0, "_ms": 1e-3, "_us": 1e-6}
+_NOT_TIMINGS = {"t_final_s", "sample_period_s", "mpc_applied_horizon_s", "target_wall_s", "applied_horizon_s",
+                "memory_sample_s", "mujoco_step_floor_run_s", "ode_step_floor_run_s"}
+
+
+def _unit(name: str) -> float | None:
+    if name.endswith("_per_s"):  # a rate, not a duration
+        return None
+    return next((f for sfx, f in _UNITS.items() if name.endswith(sfx)), None)
+
+
+def timings(report: dict[str, Any]) -> dict[str, float]:
+    """Every timing of a bench report in seconds, by dotted path: the numbers under a key named
+    ``*_s``, ``*_ms`` or ``*_us`` (a dict of them: each entry, ``mpc_solve_ms.median``), but the
+    durations that are settings (the grasp's length, the sample period), rates (``*_per_s``) and
+    the floors themselves."""
+    out: dict[str, float] = {}
+    for key, value in report.items():
+        unit = _unit(key)
+        if unit is None or key in _NOT_TIMINGS:
+            continue
+        if isinstance(value, dict):
+            for sub, v in value.items():
+                # an entry with its own unit is another quantity (a setting, a target), not this timing
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and _unit(sub) is None \
+                        and sub not in _NOT_TIMINGS and not sub.startswith(("n_", "cost_", "plan_", "qp_", "target")):
+                    out[f"{key}.{sub}"] = float(v) * unit
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[key] = float(value) * unit
+    return out
+
+
+def over_floors(report: dict[str, Any]) -> dict[str, Any]:
+    """Each timing beside the machine's floors of the same run, as ratios that travel between
+    machines: ``{path: {"s": seconds, "over_mj_step": t / mj_step floor, "over_ode_rk4": t / RK4
+    floor}}``, and the speed targets scaled by this machine's ``mj_step`` floor
+    (:data:`TARGETS`): ``{path: {"value", "target", "met"}}`` in the figure's unit."""
+    mj, rk4 = report["mujoco_step_floor_run_s"], report["ode_step_floor_run_s"]
+    ratios = {path: {"s": t, "over_mj_step": t / mj, "over_ode_rk4": t / rk4} for path, t in timings(report).items()}
+    scale = mj / REFERENCE_FLOOR_S
+    targets = {}
+    for path, target in TARGETS.items():
+        key, _, sub = path.partition(".")
+        value = report.get(key)
+        value = value.get(sub) if sub and isinstance(value, dict) else value
+        if isinstance(value, (int, float)):
+            targets[path] = {"value": float(value), "target": target * scale, "met": bool(value <= target * scale)}
+    return {"floors_s": {"mj_step": mj, "ode_rk4": rk4}, "reference_mj_step_s": REFERENCE_FLOOR_S,
+            "ratios": ratios, "targets": targets}

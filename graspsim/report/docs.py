@@ -289,7 +289,7 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
-BENCH_SKIP = ("machine", "versions")
+BENCH_SKIP = ("machine", "versions", "over_floors")
 
 
 def bench_page(bench: Mapping[str, Any] | None, command: str, source: str) -> str:
@@ -304,6 +304,18 @@ def bench_page(bench: Mapping[str, Any] | None, command: str, source: str) -> st
     if machine or versions:
         lines.append("Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()) + ".  ")
         lines.append("Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
+        lines.append("")
+    of = bench.get("over_floors")
+    if of:
+        fl = of["floors_s"]
+        lines += [f"Floors of this run: bare `mj_step` {fmt(fl['mj_step'])} s, compiled ODE RK4 {fmt(fl['ode_rk4'])} s "
+                  f"(the 20-s grasp's steps, no controller). The targets were set on a machine whose `mj_step` "
+                  f"floor is {fmt(of['reference_mj_step_s'])} s; here each is scaled by "
+                  f"{fmt(fl['mj_step'] / of['reference_mj_step_s'])}. Every timing's ratio to both floors "
+                  "is in the JSON (`over_floors.ratios`), for comparing machines.", "",
+                  "| target | measured | target here | met |", "|---|---|---|---|"]
+        lines += [f"| `{path}` | {fmt(t['value'])} | {fmt(t['target'])} | {'yes' if t['met'] else 'no'} |"
+                  for path, t in of["targets"].items()]
         lines.append("")
     lines += ["| figure | value |", "|---|---|"]
     for key, value in _flatten({k: v for k, v in bench.items() if k not in BENCH_SKIP}):
@@ -409,6 +421,11 @@ def parameters_page() -> str:
     return "\n".join(out) + "\n"
 
 
+def _measured_by(card: Mapping[str, Any]) -> str:
+    """``, measured by graspsim X src DIGEST`` from a scorecard's recorded version (its code's digest)."""
+    return f", measured by {card['version']}" if card.get("version") else ""
+
+
 def leaderboard_page(card: Mapping[str, Any] | None, command: str, source: str) -> str:
     """The built-ins' scorecard: one table per task (coverage, J/best, worst cell, wins, failures, safety, CPU)."""
     if card is None:
@@ -418,7 +435,8 @@ def leaderboard_page(card: Mapping[str, Any] | None, command: str, source: str) 
     controllers = card["controllers"]
     lines = [_made_by(command, source),
              f"Backend {card['backend']}, damage threshold {card['damage_threshold_N']:g} N"
-             f"{', quick sizes' if card.get('quick') else ''}; {card['sweep']['n_runs']} runs. "
+             f"{', quick sizes' if card.get('quick') else ''}; {card['sweep']['n_runs']} runs"
+             f"{_measured_by(card)}. "
              "Coverage: cells where the controller is the best or within 10 % of the best by the one-sided "
              "paired Wilcoxon test (alpha 0.05); J/best: the geometric mean over the cells of its mean J over "
              "the cell's best.", ""]
@@ -463,7 +481,7 @@ def learning_page(folder: Path, command: str, source: str) -> str:
     made = (_made_by(command, source) if "\n" not in command else
             f"*Generated from `{source}`, written by:*\n\n```bash\n{command}\n```\n")
     lines = [made,
-             f"{'Quick sizes' if card.get('quick') else 'Full sizes'}, backend {card['backend']}. "
+             f"{'Quick sizes' if card.get('quick') else 'Full sizes'}, backend {card['backend']}{_measured_by(card)}. "
              "Each policy is the linear policy that `graspsim train` learned with the budget shown "
              "(rollouts: 20-s grasps on tissues of the training population; seed 0). J/best is the geometric mean "
              "over the task's cells of the controller's mean J over the cell's best (1 = the best everywhere); "
