@@ -309,7 +309,7 @@ def bench_page(bench: Mapping[str, Any] | None, command: str, source: str) -> st
     if of:
         fl = of["floors_s"]
         lines += [f"Floors of this run: bare `mj_step` {fmt(fl['mj_step'])} s, compiled ODE RK4 {fmt(fl['ode_rk4'])} s "
-                  f"(the 20-s grasp's steps, no controller). The targets were set on a machine whose `mj_step` "
+                  f"(the bench grasp's steps, no controller). The targets were set on a machine whose `mj_step` "
                   f"floor is {fmt(of['reference_mj_step_s'])} s; here each is scaled by "
                   f"{fmt(fl['mj_step'] / of['reference_mj_step_s'])}. Every timing's ratio to both floors "
                   "is in the JSON (`over_floors.ratios`), for comparing machines.", "",
