@@ -61,31 +61,30 @@ N_STATE = 5
 
 
 @register_jitable(inline="always")
+def _scalar_update(state, i, y, r):
+    """Measurement update with y = x_i + noise of variance r (i = 0: position, 1: velocity), in
+    place: with (a, b) = row i of P, K = (a, b) / (P_ii + r) and P <- P - K (a, b)."""
+    p11, p12, p22 = state[2], state[3], state[4]
+    a = state[2 + i]  # row i of P = (P_i1, P_i2), stored (P11, P12, P22)
+    b = state[3 + i]
+    s = state[2 + 2 * i] + r
+    k1 = a / s
+    k2 = b / s
+    e = y - state[i]
+    state[0] = state[0] + k1 * e
+    state[1] = state[1] + k2 * e
+    state[2] = p11 - k1 * a
+    state[3] = p12 - k1 * b
+    state[4] = p22 - k2 * b
+
+
+@register_jitable(inline="always")
 def ekf_correct(params, state, y1, y2):
     """Measurement update with the position ``y1`` [m] and, if used and not NaN, the velocity
-    ``y2`` [m/s], in place; returns nothing."""
-    r = params[6]
-    x1, x2, p11, p12, p22 = state[0], state[1], state[2], state[3], state[4]
-    s = p11 + r
-    k1 = p11 / s
-    k2 = p12 / s
-    e = y1 - x1
-    state[0] = x1 + k1 * e
-    state[1] = x2 + k2 * e
-    state[2] = p11 - k1 * p11
-    state[3] = p12 - k1 * p12
-    state[4] = p22 - k2 * p12
-    if params[9] > 0.5 and not np.isnan(y2):  # h = e_2: K = P e_2 / (P22 + r_v)
-        x1, x2, p11, p12, p22 = state[0], state[1], state[2], state[3], state[4]
-        s = p22 + params[8]
-        k1 = p12 / s
-        k2 = p22 / s
-        e = y2 - x2
-        state[0] = x1 + k1 * e
-        state[1] = x2 + k2 * e
-        state[2] = p11 - k1 * p12
-        state[3] = p12 - k1 * p22
-        state[4] = p22 - k2 * p22
+    ``y2`` [m/s], in place (two scalar updates: the noises are independent); returns nothing."""
+    _scalar_update(state, 0, y1, params[6])
+    if params[9] > 0.5 and not np.isnan(y2):
+        _scalar_update(state, 1, y2, params[8])
 
 
 @register_jitable(inline="always")
@@ -156,11 +155,7 @@ class EKFSettings:
         require_positive("ekf.initial_std[0]", self.initial_std[0])
         require_positive("ekf.initial_std[1]", self.initial_std[1])
 
-    def resolve(self, scenario) -> tuple[float, float]:
-        """(sigma_w [N], sigma_p [m]) for ``scenario``."""
-        return self.resolve_all(scenario)[:2]
-
-    def resolve_all(self, scenario) -> tuple[float, float, float, bool]:
+    def resolve(self, scenario) -> tuple[float, float, float, bool]:
         """(sigma_w [N], sigma_p [m], sigma_v [m/s], use the velocity) for ``scenario``."""
         tis = scenario.belief  # noise scales of the model (its peak force is the actuator's)
         n = scenario.noise
@@ -184,7 +179,7 @@ def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
 
 def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     """The filter's parameter array for ``scenario`` (layout in the module docstring)."""
-    sw, sp, sv, use_v = settings.resolve_all(scenario)
+    sw, sp, sv, use_v = settings.resolve(scenario)
     m, d, a, b, peak = scenario.belief.as_array()  # the model, never the plant (presets)
     return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak, sv**2, float(use_v)])
 
@@ -407,7 +402,7 @@ def ekf_n_predict(params, state, u):
 
 def ekf_n_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     """The n-state filter's parameters for ``scenario``'s belief (any :mod:`graspsim.tissues` model)."""
-    sw, sp, sv, use_v = settings.resolve_all(scenario)
+    sw, sp, sv, use_v = settings.resolve(scenario)
     rec = scenario.belief_record
     m, d, _, _, peak = scenario.belief.as_array()  # the model, never the plant (presets)
     head = [m, d, scenario.conventions.sample_period, sw**2, sp**2, peak,
