@@ -161,7 +161,7 @@ def test_the_joint_ekf_with_learning_off_is_the_state_ekf(noisy_run):
 
     sc, r = noisy_run
     ekf = ExtendedKalmanFilter(sc)
-    joint = OnlineEstimator("ekf", sc, ekf=JointEKFSettings(learn=False))
+    joint = OnlineEstimator("joint_ekf", sc, ekf=JointEKFSettings(learn=False))
     xs_a, xs_b, P_a, P_b = [], [], [], []
     for k in range(len(r.u_cmd)):
         xs_a.append(ekf.update(r.y[k, 0], r.u_cmd[k], r.y[k, 1]))
@@ -177,3 +177,42 @@ def test_the_joint_ekf_with_learning_off_is_the_state_ekf(noisy_run):
     for a, b in ((np.array(xs_a), np.array(xs_b)), (np.array(P_a), np.array(P_b))):
         scale = np.max(np.abs(a), axis=0)
         assert np.all(np.abs(a - b) <= 1e-9 * scale)
+
+
+# ------------------------------------------------------------------ one name space of estimators
+
+
+
+@pytest.mark.parametrize("name", ["mpc", "mpc_fast", "mpc_rti", "mpc-robust", "fldb-adaptive"])
+def test_every_controller_takes_its_estimator_from_the_one_registry(name):
+    """Each name the registry accepts for a controller constructs; every other registered name
+    is refused with the names it does accept; an unknown name lists the whole registry."""
+    from graspsim.controllers.estimation.registry import ACCEPTED, ESTIMATORS
+
+    family = "mpc" if name.startswith("mpc") and name != "mpc-robust" else name
+    accepted, _ = ACCEPTED[family]
+    for est in ESTIMATORS:
+        if est in accepted:
+            assert make(name, estimator=est).estimator == est
+        else:
+            with pytest.raises(ConfigError, match=f"allowed for {family}: " + ", ".join(accepted)):
+                make(name, estimator=est)
+    with pytest.raises(ConfigError, match="got 'kalman'; allowed: one of " + ", ".join(ESTIMATORS)):
+        make(name, estimator="kalman")
+
+
+def test_the_docs_table_of_estimators_is_the_registry():
+    """The explanation page's two tables list exactly the registry's names and, per controller,
+    the names it accepts (the docs are written by hand; this keeps them true)."""
+    import pathlib
+    import re
+
+    from graspsim.controllers.estimation.registry import ACCEPTED, ESTIMATORS
+
+    page = (pathlib.Path(__file__).parents[1] / "docs" / "explanation" / "estimation.md").read_text()
+    names = re.findall(r"^\| `(\w+)` \| ", page, flags=re.M)  # rows of a single-word name
+    assert names == list(ESTIMATORS)
+    for family, (accepted, _) in ACCEPTED.items():
+        row = re.search(rf"^\| `{re.escape(family)}`[^|]*\| (.+) \|$", page, flags=re.M)
+        assert row is not None, family
+        assert re.findall(r"`(\w+)`", row.group(1)) == list(accepted), (family, row.group(1))

@@ -85,7 +85,7 @@ def test_rls_noise_free_converges_within_the_grid_resolution():
     assert abs(math.log(e["alpha"] / TRUTH.alpha)) <= kappa * h / 2
 
 
-@pytest.mark.parametrize("estimator", ["ekf", "rls"])
+@pytest.mark.parametrize("estimator", ["joint_ekf", "rls"])
 def test_the_hold_observes_only_the_force_at_the_held_position(estimator):
     """A 4-s hold at 1 %/1 % noise, model = truth: alpha and beta slide along alpha (e^{beta p0} - 1) = F0.
 
@@ -101,7 +101,7 @@ def test_the_hold_observes_only_the_force_at_the_held_position(estimator):
         opts["rls"] = RLSSettings(forgetting=0.999)  # 1-s memory: the ramp is forgotten in the hold
     ctrl = make("fldb-adaptive", **opts)
     r = run(ctrl, sc)
-    ep, rep = _replay(ctrl, r, keep_state=estimator == "ekf")
+    ep, rep = _replay(ctrl, r, keep_state=estimator == "joint_ekf")
     p0 = sc.reference_samples().x1r[int(2.5e4)]
     x = sc.tissue.beta * p0
     kappa = x * math.exp(x) / math.expm1(x)
@@ -119,7 +119,7 @@ def test_the_hold_observes_only_the_force_at_the_held_position(estimator):
     f0_hat = est[:, 0] * np.expm1(est[:, 1] * p0)
     f0 = sc.tissue.alpha * math.expm1(x)
     assert np.max(np.abs(f0_hat / f0 - 1)) < 0.01
-    if estimator == "ekf":
+    if estimator == "joint_ekf":
         P = log_covariances(rep["raw"][k_end:k_end + 1], ep)[0][2:4, 2:4]
         _, V = np.linalg.eigh(P)
         tangent = np.array([1.0, -1.0 / kappa]) / math.hypot(1.0, 1.0 / kappa)
@@ -166,7 +166,7 @@ def _check_nees(M: int) -> None:
         st = JointEKFSettings(input_std=0.01 * truth.peak_force, position_std=0.01 * truth.max_position,
                               velocity_std=0.01 * truth.max_velocity, walk_std=(0.0, 0.0, 0.0),
                               initial_std=(1e-6, 1e-6, s_prior, s_prior, 0.7))
-        ep, s0 = estimator_arrays("ekf", sc, ekf=st)
+        ep, s0 = estimator_arrays("joint_ekf", sc, ekf=st)
         rep = replay(ep, s0, r.y, r.u_cmd, keep_state=True)
         ks = np.round(checks / sc.conventions.sample_period).astype(int)
         P = log_covariances(rep["raw"][ks], ep)
@@ -242,7 +242,7 @@ def test_replay_gives_the_estimates_the_law_had():
     assert e["beta"] == pytest.approx(rep["estimate"][-1, 1], rel=1e-12)
 
 
-@pytest.mark.parametrize("estimator", ["ekf", "rls"])
+@pytest.mark.parametrize("estimator", ["joint_ekf", "rls"])
 def test_fast_path_equals_plain_path(estimator, short):
     """Both estimators in the law, compiled and in Python: test_runner's round-off bound (1e-12 of scale)."""
     sc = replace(short, tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0, seed=11)
@@ -309,7 +309,7 @@ def test_settings_refuse_bad_values_directly():
         RLSSettings(forgetting=-0.1)
     with pytest.raises(ConfigError, match="positive-definite"):
         JointEKFSettings(estimate_damping=True, initial_covariance=(1, 0, 0, 0, 1, 0, 0, 0, 0))
-    with pytest.raises(ConfigError, match="allowed: one of ekf, rls"):
+    with pytest.raises(ConfigError, match="allowed: one of measurement, ekf, joint_ekf, rls"):
         make("fldb-adaptive", estimator="kalman")
 
 
@@ -348,8 +348,8 @@ def test_the_4_state_predict_is_the_general_one():
     from graspsim.controllers.estimation.identification import _P, NMAX, joint_ekf_predict
 
     sc = Scenario(tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0)
-    ep4, s4 = estimator_arrays("ekf", sc)
-    ep5, s5 = estimator_arrays("ekf", sc, ekf=JointEKFSettings(estimate_damping=True))
+    ep4, s4 = estimator_arrays("joint_ekf", sc)
+    ep5, s5 = estimator_arrays("joint_ekf", sc, ekf=JointEKFSettings(estimate_damping=True))
     rng = np.random.default_rng(0)
     L = rng.standard_normal((4, 4)) * np.array([1e-3, 1e-2, 0.1, 0.1])
     P = np.zeros((NMAX, NMAX))

@@ -9,12 +9,12 @@ per sample, so the same code runs in Python and inside the compiled loop
 (:data:`graspsim.controllers.core.laws.FLDB_ADAPTIVE`), and any controller can carry one:
 :func:`ident_correct`, :func:`ident_predict`, :func:`ident_parameters`, :func:`ident_covariance`
 dispatch on ``params[0]`` (:data:`KIND_EKF`, :data:`KIND_RLS`). The Python face is
-:class:`OnlineEstimator` (``make_estimator(name, scenario, settings)``), and :func:`replay` runs
+:class:`OnlineEstimator` (``OnlineEstimator(name, scenario, ekf=..., rls=...)``), and :func:`replay` runs
 an estimator over a recorded run, compiled, giving the estimate the controller had at every
 sample.
 
-Joint EKF (``"ekf"``)
----------------------
+Joint EKF (``"joint_ekf"``)
+---------------------------
 State z = (x1, x2, ln alpha, ln beta [, ln d]). Model over one sample under the held command u:
 
 * mean: the plant's RK4 step of Eq. 3 (:func:`graspsim.integrator.rk4_step`) with the current
@@ -108,8 +108,8 @@ KIND_EKF = 1.0
 """``params[0]`` of the joint EKF."""
 KIND_RLS = 2.0
 """``params[0]`` of the grid RLS."""
-ESTIMATORS = ("ekf", "rls")
-"""Names of the estimators (:func:`make_estimator`)."""
+ESTIMATORS = ("joint_ekf", "rls")
+"""Names of the estimators of this module (:mod:`graspsim.controllers.estimation.registry`)."""
 
 # -- common head of every estimator's params ---------------------------------------------------
 # [0] kind, [1] m, [2] d (the model's; used when d is not estimated), [3] dt, [4] peak force,
@@ -934,9 +934,9 @@ def check_estimator(name: str, field: str = "estimator") -> str:
 
 def estimator_arrays(name: str, scenario, *, ekf: JointEKFSettings = JointEKFSettings(),
                      rls: RLSSettings = RLSSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """(params, initial state) of estimator ``name`` (``"ekf"`` or ``"rls"``) for ``scenario``."""
+    """(params, initial state) of estimator ``name`` (``"joint_ekf"`` or ``"rls"``) for ``scenario``."""
     check_estimator(name)
-    return joint_ekf_params(scenario, ekf) if name == "ekf" else rls_params(scenario, rls)
+    return joint_ekf_params(scenario, ekf) if name == "joint_ekf" else rls_params(scenario, rls)
 
 
 class OnlineEstimator:
@@ -945,7 +945,7 @@ class OnlineEstimator:
     def __init__(self, name: str, scenario, *, ekf: JointEKFSettings = JointEKFSettings(),
                  rls: RLSSettings = RLSSettings()) -> None:
         self.name = check_estimator(name)
-        self.settings = ekf if name == "ekf" else rls
+        self.settings = ekf if name == "joint_ekf" else rls
         self.params, self.initial = estimator_arrays(name, scenario, ekf=ekf, rls=rls)
         self.state = self.initial.copy()
 

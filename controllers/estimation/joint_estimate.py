@@ -74,5 +74,5 @@ class JointEKFEstimate:
         out["estimator"] = "joint_ekf"
         out["ekf"] = asdict(self.joint_ekf)
         if self._estimator_params.size:
-            out["estimates"] = estimate_report(self._params, self._state, "ekf")
+            out["estimates"] = estimate_report(self._params, self._state, "joint_ekf")
         return out

@@ -33,10 +33,10 @@ from graspsim.controllers.estimation.identification import (
     JointEKFSettings,
     ProbeSettings,
     RLSSettings,
-    check_estimator,
     estimate_report,
     estimator_arrays,
 )
+from graspsim.controllers.estimation.registry import require_estimator
 from graspsim.controllers.feedback.fldb import deadbeat_coefficients
 from graspsim.errors import ConfigError, require_choice, require_positive
 
@@ -53,7 +53,7 @@ class AdaptiveFLDB(Controller):
         self,
         *,
         settling_time: float = 0.1,
-        estimator: str = "ekf",
+        estimator: str = "joint_ekf",
         ekf: JointEKFSettings = JointEKFSettings(),
         rls: RLSSettings = RLSSettings(),
         probe: ProbeSettings = ProbeSettings(),
@@ -62,20 +62,21 @@ class AdaptiveFLDB(Controller):
         """
         Args:
             settling_time: ts of Eq. 11 in [s] (Sec. V: 0.1 s).
-            estimator: ``"ekf"`` (joint EKF) or ``"rls"`` (grid RLS with forgetting).
+            estimator: ``"joint_ekf"`` or ``"rls"`` (grid RLS with forgetting;
+                :mod:`graspsim.controllers.estimation.registry`).
             ekf: settings of the joint EKF.
             rls: settings of the RLS.
             probe: optional probing signal on the reference or the input.
             state_feedback: ``"measurement"`` (as ``fldb``) or ``"estimate"`` (the EKF's state).
         """
         require_positive("settling_time", settling_time)
-        check_estimator(estimator)
+        require_estimator("fldb-adaptive", estimator)
         records = (("ekf", ekf, JointEKFSettings), ("rls", rls, RLSSettings), ("probe", probe, ProbeSettings))
         for name, value, cls in records:
             if not isinstance(value, cls):
                 raise ConfigError(name, value, f"allowed: a {cls.__name__}")
         require_choice("state_feedback", state_feedback, STATE_FEEDBACK)
-        if state_feedback == "estimate" and estimator != "ekf":
+        if state_feedback == "estimate" and estimator != "joint_ekf":
             raise ConfigError("state_feedback", state_feedback,
                               'allowed: "measurement" with estimator="rls" (the RLS estimates no state)')
         self.settling_time = float(settling_time)
@@ -104,7 +105,7 @@ class AdaptiveFLDB(Controller):
             from graspsim.controllers.feedback.fldb import FLDB
 
             return FLDB(settling_time=self.settling_time)
-        return AdaptiveFLDB(settling_time=self.settling_time, estimator="ekf", ekf=replace(self.ekf, learn=False),
+        return AdaptiveFLDB(settling_time=self.settling_time, estimator="joint_ekf", ekf=replace(self.ekf, learn=False),
                             state_feedback=self.state_feedback)
 
     def check(self, scenario) -> None:
@@ -157,7 +158,7 @@ class AdaptiveFLDB(Controller):
         a1, a2, a3 = self.coefficients
         out = {"name": self.name, "settling_time": self.settling_time, "a1": a1, "a2": a2, "a3": a3,
                "estimator": self.estimator, "state_feedback": self.state_feedback,
-               "settings": asdict(self.ekf if self.estimator == "ekf" else self.rls), "probe": asdict(self.probe)}
+               "settings": asdict(self.ekf if self.estimator == "joint_ekf" else self.rls), "probe": asdict(self.probe)}
         if self._estimator_params.size:
             out["estimates"] = estimate_report(self._estimator_params, self._state, self.estimator)
         return out

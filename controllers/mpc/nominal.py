@@ -97,6 +97,7 @@ import numpy as np
 from graspsim.controllers.core import laws
 from graspsim.controllers.core.base import CompiledLaw, Controller, register
 from graspsim.controllers.core.lawparams import EstimatorParams, TableParams
+from graspsim.controllers.estimation.registry import require_estimator
 from graspsim.controllers.estimation.state_ekf import EKFSettings, estimator
 from graspsim.controllers.optimal.rti import HESSIANS, QP_SOLVERS, rti_solver
 from graspsim.controllers.optimal.transcription import (
@@ -111,7 +112,6 @@ from graspsim.controllers.optimal.transcription import (
 )
 from graspsim.errors import ConfigError, SolverError, require_choice, require_nonnegative, require_positive
 
-ESTIMATORS = ("measurement", "ekf")
 PLAN_STATE_VALUES = 1_500_000
 """Budget of the planned state trajectories kept per run, in float64 values (12 MB): at most
 ``PLAN_STATE_VALUES // (3 (K+1))`` plans (every plan of a 20-s run re-planning every 10 ms).
@@ -146,7 +146,7 @@ class MPC(Controller):
             force is clipped to it at every sample), or None (default: unconstrained, as OLOPT).
         terminal_weights: (phi1 [1/m^2], phi2 [s^2/m^2]) of Phi = phi1 e1^2 + phi2 e2^2, e = x - x_r
             at t_c + t_p; (0, 0) is the floating end of the paper.
-        estimator: ``"measurement"`` or ``"ekf"``.
+        estimator: ``"ekf"`` or ``"measurement"`` (:mod:`graspsim.controllers.estimation.registry`).
         ekf: :class:`~graspsim.controllers.estimation.state_ekf.EKFSettings` (noise levels the filter assumes).
         warm_start: ``"primal_dual"`` (shifted x, lam_g, lam_x), ``"primal"`` (x only) or ``"none"``.
         degree, scheme, tol, max_iter: collocation and solver settings.
@@ -200,7 +200,7 @@ class MPC(Controller):
             require_positive("input_limit", input_limit)
         for i, wgt in enumerate(terminal_weights):
             require_nonnegative(f"terminal_weights[{i}]", wgt)
-        require_choice("estimator", estimator, ESTIMATORS)
+        require_estimator("mpc", estimator)
         require_choice("warm_start", warm_start, WARM_STARTS)
         require_choice("solver", solver, SOLVERS)
         require_choice("mode", mode, MODES)

@@ -77,17 +77,17 @@ from graspsim.controllers.estimation.identification import (
     joint_ekf_params,
 )
 from graspsim.controllers.estimation.joint_estimate import JointEKFEstimate
+from graspsim.controllers.estimation.registry import require_estimator
 from graspsim.controllers.estimation.state_ekf import EKFSettings
 from graspsim.controllers.feedback.feedforward import feedforward_force, sample_times
 from graspsim.controllers.mpc.model_windows import KinematicTables
-from graspsim.controllers.mpc.nominal import ESTIMATORS, MPC, _variant
+from graspsim.controllers.mpc.nominal import MPC, _variant
 from graspsim.controllers.mpc.tree_sqp import TreeSQP
 from graspsim.controllers.optimal.transcription import TranscriptionOptions, _nlpsol, _status, problem
 from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
 
 MAX_SCENARIOS = 50
 TREE_SOLVERS = ("sqp", "ipopt")
-ROBUST_ESTIMATORS = (*ESTIMATORS, "joint_ekf")
 _TREES: dict = {}
 """Built scenario trees by (models, weights, K, options, shared intervals), the :data:`_TREES_MAX` latest."""
 _TREES_MAX = 2
@@ -425,7 +425,7 @@ class RobustMPC(JointEKFEstimate, MPC):
         self.adapt = adapt
         self.scenario_sigmas = None if scenario_sigmas is None else float(scenario_sigmas)
         require_choice("tree_solver", tree_solver, TREE_SOLVERS)
-        require_choice("estimator", estimator, ROBUST_ESTIMATORS)
+        require_estimator("mpc-robust", estimator)
         if not isinstance(joint_ekf, JointEKFSettings):
             raise ConfigError("joint_ekf", joint_ekf, "allowed: a JointEKFSettings")
         self.joint_ekf = joint_ekf

@@ -119,7 +119,7 @@ def adaptive_runs(scenario: Scenario, *, repeats: int) -> dict[str, Any]:
     sc = replace(scenario.with_noise(5.0, 5.0, seed=0), tissue=replace(scenario.tissue, alpha=60.0),
                  model=replace(scenario.tissue, alpha=25.0))
     out = {}
-    for label, name, opts in (("ekf", "fldb-adaptive", {"estimator": "ekf"}),
+    for label, name, opts in (("ekf", "fldb-adaptive", {"estimator": "joint_ekf"}),
                               ("rls", "fldb-adaptive", {"estimator": "rls"}),
                               ("fldb", "fldb", {})):
         out[label] = _median_time(lambda: run(make(name, **opts), sc, backend="ode", fast=True), 4 * repeats,

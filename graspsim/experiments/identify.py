@@ -107,7 +107,7 @@ def nees_summary(runs: Sequence[dict[str, Any]], confidence: float = 0.95) -> di
     return out
 
 
-def study(scenario: Scenario, *, estimator: str = "ekf", noise_levels: Sequence[float] = (0.0, 1.0, 5.0),
+def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Sequence[float] = (0.0, 1.0, 5.0),
           seeds: Sequence[int] = (0, 1, 2), probe: ProbeSettings = ProbeSettings(), tolerance: float = 0.05,
           options: dict[str, Any] | None = None, backend: str = "ode") -> dict[str, Any]:
     """Every run of the study: ``{"config", "levels": [{noise, runs, median_convergence_s, ...}], "series"}``.
