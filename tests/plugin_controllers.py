@@ -29,6 +29,13 @@ class Delegate:
         return {"calls": self.calls, "gain": self.gain}
 
 
+class Learner(Delegate):
+    """A "learner" whose known-model twin is itself with the gain fixed at 1 (learning off)."""
+
+    def known_model_twin(self):
+        return Delegate(gain=1.0)
+
+
 class Compiled(Delegate):
     """The same, also offering the feedforward's compiled law (the fast path)."""
 

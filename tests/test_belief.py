@@ -13,6 +13,7 @@ from graspsim import tissues
 from graspsim.controllers import make
 from graspsim.controllers.core import laws
 from graspsim.controllers.estimation.state_ekf import (
+    N_STATE,
     EKFSettings,
     ExtendedKalmanFilter,
     ExtendedKalmanFilterN,
@@ -239,7 +240,7 @@ def test_compiled_n_state_ekf_law_runs_the_same_filter():
 
 def test_estimator_keeps_the_specialised_filter_for_the_exponential():
     kind, params, state, _ = estimator(Scenario(), EKFSettings())
-    assert kind == laws.TABLE_EKF and state.shape == (5,)
+    assert kind == laws.TABLE_EKF and state.shape == (N_STATE,)  # the 2-state layout, not the n-state one
 
 
 # ------------------------------------------------------------------ done-when

@@ -113,3 +113,23 @@ def test_fmt():
     assert docs_results.fmt(0.02683) == "0.0268"
     assert docs_results.fmt(float("inf")) == "diverged"
     assert docs_results.fmt(None) == "–"
+
+
+def test_robustness_page_carries_every_ratio_and_names_the_failing_cells():
+    """A 2 x 2 map with one cell above the factor: the summary counts 3/4 and names that cell, its
+    table cell is bold, and every ratio of the file is on the page to three decimals."""
+    ratios = [{"alpha_scale": a, "beta_scale": b, "ratio": r}
+              for (a, b), r in zip([(0.5, 0.5), (0.5, 2.0), (2.0, 0.5), (2.0, 2.0)], [1.012, 0.998, 1.2345, 1.05])]
+    goal = {"cells": 4, "factor": 1.1, "failed_cells": [], "known": "mpc-adaptive@model=truth", "max_ratio": 1.2345,
+            "median_ratio": 1.031, "nominal": None, "ratios": ratios, "twin": True, "within": 3,
+            "worst_cell": [2.0, 0.5]}
+    results = {"scales": {"alpha_scale": [0.5, 2.0], "beta_scale": [0.5, 2.0]},
+               "noise": {"input_noise": 5.0, "output_noise": 5.0}, "seeds": list(range(10)),
+               "sweep": {"n_runs": 80}, "config": {"version": "graspsim 0.1.0 src abc"},
+               "learning_measured": {"mpc-adaptive": goal}}
+    page = docs_results.robustness_page(results, "graspsim mismatch x", "r.json")
+    assert "| `mpc-adaptive` | `mpc-adaptive@model=truth` | 3/4 within 10 % | 1.031 | 1.234 (2, 0.5) |" in page
+    assert "(2, 0.5) 1.234 |" in page  # the failing cell, named
+    assert "| 2 | **1.234** | 1.050 |" in page
+    for r in ratios:
+        assert f"{r['ratio']:.3f}" in page

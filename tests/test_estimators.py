@@ -77,9 +77,9 @@ def test_transition_jacobian_matches_finite_differences():
         q = np.array(rk4_step(*(x - dx), 10.0, dt, m, d, a, b))
         J[:, i] = (p - q) / (2 * eps)
     # propagate P = e_i e_j^T pieces: P' = F P F^T -> with P = I, P' = F F^T
-    s = np.array([x[0], x[1], 1.0, 0.0, 1.0])
+    s = np.array([x[0], x[1], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
     ekf_predict(params, s, 10.0)
-    FFt = np.array([[s[2], s[3]], [s[3], s[4]]])
+    FFt = s[2:6].reshape(2, 2)
     k = a * b * np.exp(b * x[0])
     bound = b * k / m * abs(x[1]) * dt**2 / 2
     np.testing.assert_allclose(FFt, J @ J.T, rtol=0, atol=2.0 * bound)

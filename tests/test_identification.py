@@ -17,12 +17,12 @@ from graspsim.cli import main
 from graspsim.controllers import make
 from graspsim.controllers.estimation.identification import (
     JointEKFSettings,
-    ProbeSettings,
     RLSSettings,
     estimator_arrays,
     log_covariances,
     replay,
 )
+from graspsim.controllers.estimation.probe import ProbeSettings
 from graspsim.controllers.feedback.fldb import deadbeat_coefficients
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
@@ -345,7 +345,8 @@ def test_the_4_state_predict_is_the_general_one():
     block is the 4-state step exactly in algebra (the 5th state's walk only adds to P[4, 4]);
     round-off bound 1e-12 of the entries' scale.
     """
-    from graspsim.controllers.estimation.identification import _P, NMAX, joint_ekf_predict
+    from graspsim.controllers.estimation.joint_ekf import NMAX, joint_ekf_predict
+    from graspsim.controllers.estimation.joint_ekf import STATE as JOINT
 
     sc = Scenario(tissue=TRUTH, model=MODEL).with_noise(5.0, 5.0)
     ep4, s4 = estimator_arrays("joint_ekf", sc)
@@ -356,12 +357,12 @@ def test_the_4_state_predict_is_the_general_one():
     P[:4, :4] = L @ L.T
     for s in (s4, s5):
         s[:4] = (0.03, -0.02, math.log(40.0), math.log(12.0))
-        s[_P:_P + NMAX * NMAX] = P.ravel()
+        s[JOINT.P:JOINT.P + NMAX * NMAX] = P.ravel()
     s5[4] = math.log(ep5[2])
     joint_ekf_predict(ep4, s4, 17.0)
     joint_ekf_predict(ep5, s5, 17.0)
-    P4 = s4[_P:_P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
-    P5 = s5[_P:_P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
+    P4 = s4[JOINT.P:JOINT.P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
+    P5 = s5[JOINT.P:JOINT.P + NMAX * NMAX].reshape(NMAX, NMAX)[:4, :4]
     np.testing.assert_allclose(P4, P5, rtol=0, atol=1e-12 * np.max(np.abs(P4)))
     np.testing.assert_allclose(s4[:4], s5[:4], rtol=1e-14)
 
@@ -413,3 +414,17 @@ def test_identify_reports_the_joint_ekfs_nees():
     got = identify._nees_series(raw, ep, r.x[:-1], (sc.tissue.alpha, sc.tissue.beta))["joint"][10]
     assert got == pytest.approx(want, rel=1e-9)
     assert lvl["runs"][0]["nees"]["joint"] > 0 and "nees_series" not in lvl["runs"][0]
+
+
+def test_final_error_is_the_mean_and_spread_of_the_relative_errors():
+    """Three seeds whose final alpha is 0.9, 1.0, 1.1 of the truth (and beta exact): bias 0, sd 0.1
+    (ddof 1), standard error 0.1/sqrt(3), largest |error| 0.1; beta all zero."""
+    from graspsim.experiments.identify import final_error
+
+    runs = [{"final": {"alpha": 25.0 * f, "beta": 15.0}} for f in (0.9, 1.0, 1.1)]
+    fe = final_error(runs, (25.0, 15.0))
+    assert fe["alpha"]["bias"] == pytest.approx(0.0, abs=1e-15)
+    assert fe["alpha"]["sd"] == pytest.approx(0.1, rel=1e-12)
+    assert fe["alpha"]["standard_error"] == pytest.approx(0.1 / math.sqrt(3), rel=1e-12)
+    assert fe["alpha"]["max_abs"] == pytest.approx(0.1, rel=1e-12)
+    assert fe["beta"] == {"bias": 0.0, "sd": 0.0, "standard_error": 0.0, "max_abs": 0.0}

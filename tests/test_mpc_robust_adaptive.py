@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from graspsim.controllers import make
-from graspsim.controllers.estimation.identification import _P, NMAX, ident_covariance
+from graspsim.controllers.estimation.identification import ident_covariance
+from graspsim.controllers.estimation.joint_ekf import NMAX
+from graspsim.controllers.estimation.joint_ekf import STATE as JOINT
 from graspsim.errors import ConfigError
 from graspsim.params import TissueParams
 from graspsim.presets import Scenario
@@ -54,7 +56,7 @@ def _state_with_covariance(ctrl, cov_ln):
     s = ctrl._state.copy()
     for i in range(2):
         for j in range(2):
-            s[_P + (2 + i) * NMAX + (2 + j)] = cov_ln[i][j]
+            s[JOINT.P + (2 + i) * NMAX + (2 + j)] = cov_ln[i][j]
     return s
 
 

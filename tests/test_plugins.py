@@ -297,3 +297,16 @@ def test_import_path_and_failures_on_dask(tmp_path, short):
     assert remote == local
     status = {r["controller"]: r["status"] for r in remote}
     assert status == {f"{MOD}:Delegate": STATUS_OK, f"{MOD}:Raises": STATUS_CONTROLLER, "feedforward": STATUS_OK}
+
+
+def test_an_external_learner_runs_its_own_twin_at_model_truth():
+    """``pkg:Learner@model=truth`` is the plugin's ``known_model_twin()``, behind the same guard;
+    a plugin without one is itself on the truth."""
+    from graspsim.controllers.core.plugins import GuardedController
+    from graspsim.experiments.grammar import parse_spec
+
+    twin = parse_spec(f"{MOD}:Learner@gain=2@model=truth").make()
+    assert isinstance(twin, GuardedController) and type(twin.inner).__name__ == "Delegate"
+    assert twin.inner.gain == 1.0 and twin.name == f"{MOD}:Learner"
+    plain = parse_spec(f"{MOD}:Delegate@gain=2@model=truth").make()
+    assert isinstance(plain, GuardedController) and plain.inner.gain == 2.0

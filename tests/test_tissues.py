@@ -159,6 +159,29 @@ def test_exponential_model_is_the_papers_plant_bit_for_bit():
     ours = D.simulate(t, forces, h=1e-4, x0=[0.01, -0.02], **JAW)
     theirs = _paper_rk4_run(np.array([0.01, -0.02]), forces, 1e-4, 2.0, 0.5, 25.0, 15.0)
     np.testing.assert_array_equal(ours, theirs)
+    # and both against the classical RK4 of Eq. 3 written out here in plain Python (an oracle
+    # independent of the generated source): the same IEEE operations in the same order, so the
+    # same bits (both call the C library's exp)
+    np.testing.assert_array_equal(theirs[:301], _textbook_rk4(0.01, -0.02, forces[:300], 1e-4, 2.0, 0.5, 25.0, 15.0))
+
+
+def _textbook_rk4(x1, x2, forces, h, m, d, a, b):
+    def acc(p, v, u):
+        return (u - d * v - a * (math.exp(b * p) - 1.0)) * (1.0 / m)
+
+    out = [(x1, x2)]
+    for u in forces:
+        k1x, k1v = x2, acc(x1, x2, u)
+        k2x = x2 + 0.5 * h * k1v
+        k2v = acc(x1 + 0.5 * h * k1x, k2x, u)
+        k3x = x2 + 0.5 * h * k2v
+        k3v = acc(x1 + 0.5 * h * k2x, k3x, u)
+        k4x = x2 + h * k3v
+        k4v = acc(x1 + h * k3x, k4x, u)
+        x1, x2 = (x1 + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+                  x2 + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
+        out.append((x1, x2))
+    return np.array(out)
 
 
 def test_qlv_without_relaxation_is_the_exponential_exactly():

@@ -215,6 +215,17 @@ class GuardedController(Controller):
         law = self._call("compiled", fn, k, t, y) if self._full else self._call("compiled", fn, t, y)
         return law
 
+    def known_model_twin(self) -> "GuardedController | None":
+        """The external controller's own twin (its ``known_model_twin()``, if it has one), guarded
+        the same way; None if it learns nothing."""
+        fn = getattr(self.inner, "known_model_twin", None)
+        twin = self._call("known_model_twin", fn) if callable(fn) else None
+        if twin is None:
+            return None
+        guarded = GuardedController(twin, self.name)
+        guarded.time_limit = self.time_limit
+        return guarded
+
     def info(self) -> dict[str, Any]:
         import json
 

@@ -10,7 +10,8 @@ Model, discretised at the sample period dt (the control is held over it):
   disturbance of std sigma_w held over the period, G = (dt^2 / (2m), dt/m);
 * measurement: y1 = x1 + v_p, v_p ~ N(0, sigma_p^2) and, where the scenario measures it (the
   ``position_velocity`` convention, the paper's), y2 = x2 + v_v, v_v ~ N(0, sigma_v^2), processed
-  one after the other (two scalar updates: the noises are independent). The velocity is used
+  one after the other (two scalar updates, :func:`graspsim.controllers.estimation.kalman.scalar_update`:
+  the noises are independent). The velocity is used
   by default wherever it is measured (``EKFSettings.use_velocity``): a filter that throws it away
   is a handicapped baseline beside the joint EKF, which uses it. With learning off (zero prior
   covariance and random walk of the parameters) the joint EKF of
@@ -18,7 +19,7 @@ Model, discretised at the sample period dt (the control is held over it):
 
 Each sample the filter first corrects with y_k (giving x_hat_{k|k}), then predicts
 with u_k (x_hat_{k+1|k}). The filter state is the flat float64 array
-``(x1, x2, P11, P12, P22)`` and its parameters
+``(x1, x2, P (2 x 2, row-major), scratch (2))`` (:data:`STATE`) and its parameters
 ``(m, d, alpha, beta, dt, sigma_w^2, sigma_p^2, peak_force, sigma_v^2, use_velocity)``, so the same
 ``register_jitable`` functions run in Python and inside the compiled loop
 (:data:`graspsim.controllers.core.laws.TABLE_EKF`).
@@ -51,40 +52,26 @@ from dataclasses import dataclass
 import numpy as np
 from numba.extending import register_jitable
 
+from graspsim.controllers.estimation.kalman import scalar_update
+from graspsim.controllers.estimation.layout import layout
 from graspsim.errors import ConfigError, require_nonnegative, require_positive
 from graspsim.integrator import rk4_step
 from graspsim.tissue import tissue_stiffness
 from graspsim.tissues import dispatch
 
-N_STATE = 5
-"""Length of the filter state: x1, x2, P11, P12, P22."""
-
-
-@register_jitable(inline="always")
-def _scalar_update(state, i, y, r):
-    """Measurement update with y = x_i + noise of variance r (i = 0: position, 1: velocity), in
-    place: with (a, b) = row i of P, K = (a, b) / (P_ii + r) and P <- P - K (a, b)."""
-    p11, p12, p22 = state[2], state[3], state[4]
-    a = state[2 + i]  # row i of P = (P_i1, P_i2), stored (P11, P12, P22)
-    b = state[3 + i]
-    s = state[2 + 2 * i] + r
-    k1 = a / s
-    k2 = b / s
-    e = y - state[i]
-    state[0] = state[0] + k1 * e
-    state[1] = state[1] + k2 * e
-    state[2] = p11 - k1 * a
-    state[3] = p12 - k1 * b
-    state[4] = p22 - k2 * b
+STATE = layout("EKFState", x=2, P=4, row=2)
+"""The 2-state filter's state: x1, x2, P (2 x 2, row-major), the update's scratch row."""
+N_STATE = STATE.size
+"""Length of the filter state."""
 
 
 @register_jitable(inline="always")
 def ekf_correct(params, state, y1, y2):
     """Measurement update with the position ``y1`` [m] and, if used and not NaN, the velocity
     ``y2`` [m/s], in place (two scalar updates: the noises are independent); returns nothing."""
-    _scalar_update(state, 0, y1, params[6])
+    scalar_update(state, STATE.x, STATE.P, 2, 2, 0, y1, params[6], STATE.row)
     if params[9] > 0.5 and not np.isnan(y2):
-        _scalar_update(state, 1, y2, params[8])
+        scalar_update(state, STATE.x, STATE.P, 2, 2, 1, y2, params[8], STATE.row)
 
 
 @register_jitable(inline="always")
@@ -93,7 +80,7 @@ def ekf_predict(params, state, u):
     m, d, alpha, beta, dt, qw, umax = params[0], params[1], params[2], params[3], params[4], params[5], params[7]
     ua = min(max(u, -umax), umax)
     x1, x2 = state[0], state[1]
-    p11, p12, p22 = state[2], state[3], state[4]
+    p11, p12, p22 = state[STATE.P], state[STATE.P + 1], state[STATE.P + 3]
     # F = I + A dt + (A dt)^2/2 with A = [[0, 1], [a21, a22]]
     a21 = -tissue_stiffness(x1, alpha, beta) / m
     a22 = -d / m
@@ -109,9 +96,11 @@ def ekf_predict(params, state, u):
     b22 = f21 * p12 + f22 * p22
     g1 = h2 / m
     g2 = dt / m
-    state[2] = b11 * f11 + b12 * f12 + qw * g1 * g1
-    state[3] = b11 * f21 + b12 * f22 + qw * g1 * g2
-    state[4] = b21 * f21 + b22 * f22 + qw * g2 * g2
+    q12 = b11 * f21 + b12 * f22 + qw * g1 * g2
+    state[STATE.P] = b11 * f11 + b12 * f12 + qw * g1 * g1
+    state[STATE.P + 1] = q12
+    state[STATE.P + 2] = q12
+    state[STATE.P + 3] = b21 * f21 + b22 * f22 + qw * g2 * g2
     x1n, x2n = rk4_step(x1, x2, ua, dt, m, d, alpha, beta)
     state[0] = x1n
     state[1] = x2n
@@ -172,9 +161,9 @@ class EKFSettings:
 
 
 def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
-    """The filter state (x1, x2, P11, P12, P22) at the start: x0 with the settings' initial std."""
+    """The filter state (:data:`STATE`) at the start: x0 with the settings' initial std."""
     s1, s2 = settings.initial_std
-    return np.array([x0[0], x0[1], s1 * s1, 0.0, s2 * s2])
+    return np.array([x0[0], x0[1], s1 * s1, 0.0, 0.0, s2 * s2, 0.0, 0.0])
 
 
 def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
@@ -224,12 +213,12 @@ class ExtendedKalmanFilter(_Filter):
         if P0 is None:
             P0 = np.diag(np.square(self.settings.initial_std))
         P0 = np.asarray(P0, float)
-        self.state[:] = (x0[0], x0[1], P0[0, 0], 0.5 * (P0[0, 1] + P0[1, 0]), P0[1, 1])
+        p12 = 0.5 * (P0[0, 1] + P0[1, 0])
+        self.state[:] = (x0[0], x0[1], P0[0, 0], p12, p12, P0[1, 1], 0.0, 0.0)
 
     @property
     def covariance(self) -> np.ndarray:
-        s = self.state
-        return np.array([[s[2], s[3]], [s[3], s[4]]])
+        return self.state[STATE.P:STATE.P + 4].reshape(2, 2).copy()
 
     def filter(self, y1: np.ndarray, u: np.ndarray, y2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Run over a record: (x_hat_{k|k} (N, 2), P_{k|k} (N, 2, 2)) from positions, commands and
@@ -270,10 +259,10 @@ def _filter_loop_py(params, state, y1, y2, u, xs, Ps):
         ekf_correct(params, state, y1[k], y2[k])
         xs[k, 0] = state[0]
         xs[k, 1] = state[1]
-        Ps[k, 0, 0] = state[2]
-        Ps[k, 0, 1] = state[3]
-        Ps[k, 1, 0] = state[3]
-        Ps[k, 1, 1] = state[4]
+        Ps[k, 0, 0] = state[STATE.P]
+        Ps[k, 0, 1] = state[STATE.P + 1]
+        Ps[k, 1, 0] = state[STATE.P + 2]
+        Ps[k, 1, 1] = state[STATE.P + 3]
         ekf_predict(params, state, u[k])
 
 
@@ -309,31 +298,14 @@ def ekf_n_layout(nx: int) -> int:
 
 
 @register_jitable
-def _ekf_n_scalar_update(params, state, i, y, r):
-    """Measurement update of the n-state filter with y = x_i + noise of variance r, in place."""
-    nx = int(params[7])
-    po = nx  # P, row-major
-    row = nx + nx * nx + 5 * nx + 3 * nx * nx  # scratch: P's row i before the update
-    s = state[po + i * nx + i] + r
-    e = y - state[i]
-    for j in range(nx):
-        state[row + j] = state[po + i * nx + j]
-    for a in range(nx):
-        k = state[row + a] / s  # P_ai = P_ia before the update (P is symmetric)
-        state[a] = state[a] + k * e
-        for j in range(a, nx):
-            v = state[po + a * nx + j] - k * state[row + j]
-            state[po + a * nx + j] = v
-            state[po + j * nx + a] = v
-
-
-@register_jitable
 def ekf_n_correct(params, state, y1, y2):
     """Measurement update of the n-state filter with the position ``y1`` [m] and, if used and not
     NaN, the velocity ``y2`` [m/s], in place."""
-    _ekf_n_scalar_update(params, state, 0, y1, params[4])
+    nx = int(params[7])
+    row = nx + nx * nx + 5 * nx + 3 * nx * nx  # scratch (ekf_n_layout)
+    scalar_update(state, 0, nx, nx, nx, 0, y1, params[4], row)
     if params[10] > 0.5 and not np.isnan(y2):
-        _ekf_n_scalar_update(params, state, 1, y2, params[9])
+        scalar_update(state, 0, nx, nx, nx, 1, y2, params[9], row)
 
 
 @register_jitable

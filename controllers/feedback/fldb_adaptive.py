@@ -12,7 +12,7 @@ then the estimator is predicted under u_k. (x1, x2) is the measurement (as in ``
 position-only sensor). The deadbeat coefficients a1, a2, a3 are Eq. 11's for ``settling_time``;
 m is the model's. The estimator starts at the model, so at k = 0 the law is ``fldb``'s.
 
-An optional probe (:class:`~graspsim.controllers.estimation.identification.ProbeSettings`) is added to the
+An optional probe (:class:`~graspsim.controllers.estimation.probe.ProbeSettings`) is added to the
 reference r_k or to the command u_k, to make beta observable during the hold.
 
 The law is :func:`graspsim.controllers.core.laws.fldb_adaptive_law` on both paths (plain and compiled)
@@ -31,11 +31,11 @@ from graspsim.controllers.core.base import CompiledLaw, Controller, register
 from graspsim.controllers.core.lawparams import FLDBAdaptiveParams
 from graspsim.controllers.estimation.identification import (
     JointEKFSettings,
-    ProbeSettings,
     RLSSettings,
     estimate_report,
     estimator_arrays,
 )
+from graspsim.controllers.estimation.probe import ProbeSettings
 from graspsim.controllers.estimation.registry import require_estimator
 from graspsim.controllers.feedback.fldb import deadbeat_coefficients
 from graspsim.errors import ConfigError, require_choice, require_positive

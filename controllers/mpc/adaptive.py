@@ -45,7 +45,7 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
     """MPC re-planning on the joint EKF's current (alpha, beta [, d]) and state estimate.
 
     Args:
-        ekf: :class:`~graspsim.controllers.estimation.identification.JointEKFSettings` of the joint EKF.
+        ekf: :class:`~graspsim.controllers.estimation.joint_ekf.JointEKFSettings` of the joint EKF.
         adapt: plan on the EKF's parameters (default) or on the belief's (x0 only from the EKF).
         applied_horizon: t_a, the re-plan interval: 10 ms by default (``mpc_fast``'s), not the
             paper's 1 s. A plan applied open loop for 1 s on what the filter knew at its start is

@@ -15,7 +15,7 @@ sample. Reported per run:
   the fraction of samples inside it, and the time-mean ANEES (n for a consistent filter, far
   below n when its bands are too wide);
 * the final estimates with their sigma, and J;
-* with a probe (:class:`~graspsim.controllers.estimation.identification.ProbeSettings`), the same run
+* with a probe (:class:`~graspsim.controllers.estimation.probe.ProbeSettings`), the same run
   without it: the probe's cost in J, J_probe - J_no_probe, on the same noise.
 
 Figures (:func:`figure`): the estimates of one seed per noise level with their +-2 sigma bands,
@@ -24,6 +24,7 @@ the truth and the tolerance band, the convergence time marked.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -32,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from graspsim.controllers import make
-from graspsim.controllers.estimation.identification import KIND_EKF, ProbeSettings, log_covariances, replay
+from graspsim.controllers.estimation.identification import KIND_EKF, log_covariances, replay
+from graspsim.controllers.estimation.probe import ProbeSettings
 from graspsim.experiments.stats import anees_band, nees
 from graspsim.presets import Scenario
 from graspsim.runner import run
@@ -107,6 +109,18 @@ def nees_summary(runs: Sequence[dict[str, Any]], confidence: float = 0.95) -> di
     return out
 
 
+def final_error(runs: Sequence[dict[str, Any]], truth: Sequence[float]) -> dict[str, dict[str, float]]:
+    """The final estimates' relative error over the seeds, per parameter: its mean (the bias), the
+    seeds' standard deviation, the mean's standard error (sd / sqrt(seeds)) and the largest |error|."""
+    out = {}
+    for name, true in zip(("alpha", "beta"), truth):
+        e = np.array([r["final"][name] / true - 1.0 for r in runs])
+        sd = float(np.std(e, ddof=1)) if e.size > 1 else 0.0
+        out[name] = {"bias": float(np.mean(e)), "sd": sd, "standard_error": sd / math.sqrt(e.size),
+                     "max_abs": float(np.max(np.abs(e)))}
+    return out
+
+
 def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Sequence[float] = (0.0, 1.0, 5.0),
           seeds: Sequence[int] = (0, 1, 2), probe: ProbeSettings = ProbeSettings(), tolerance: float = 0.05,
           options: dict[str, Any] | None = None, backend: str = "ode") -> dict[str, Any]:
@@ -144,6 +158,7 @@ def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Seq
             "median_convergence_s": float(np.median(done)) if len(done) == len(times) else None,
             "max_convergence_s": max(done) if len(done) == len(times) else None,
             "mean_J": float(np.mean([r["J"] for r in runs])),
+            "final_error": final_error(runs, (scenario.tissue.alpha, scenario.tissue.beta)),
             **({"mean_probe_cost_J": float(np.mean([r["probe_cost_J"] for r in runs]))} if probed else {}),
             **nees_part,
         })
@@ -215,6 +230,14 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
         pc = f"{lvl['mean_probe_cost_J']:.3e}" if "mean_probe_cost_J" in lvl else "-"
         lines.append(f"{lvl['noise_pct']:7g}  {lvl['converged']:>2d}/{len(lvl['runs']):<2d}          {med:<24s}  "
                      f"{cov[0]:.2f} / {cov[1]:.2f}       {lvl['mean_J']:.3e}  {pc}")
+    lines += ["", "final estimate over the seeds: bias (mean relative error) +- its standard error, the seeds' sd, "
+                  "the largest |error|",
+              "noise %  alpha                                  beta"]
+    for lvl in result["levels"]:
+        fe = lvl["final_error"]
+        cells = [f"{e['bias']:+7.2%} +- {e['standard_error']:5.2%} sd {e['sd']:5.2%} max {e['max_abs']:5.2%}"
+                 for e in (fe["alpha"], fe["beta"])]
+        lines.append(f"{lvl['noise_pct']:7g}  " + "   ".join(cells))
     if any("nees" in lvl for lvl in result["levels"]):
         lines += ["", "joint EKF consistency: ANEES over the seeds (n for a consistent filter), "
                       "fraction of samples inside its 95 % chi-square interval",
@@ -232,4 +255,4 @@ def jsonable(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k != "series"}
 
 
-__all__ = ["convergence_time", "figure", "jsonable", "nees_summary", "one_run", "study", "summary_lines"]
+__all__ = ["convergence_time", "figure", "final_error", "jsonable", "nees_summary", "one_run", "study", "summary_lines"]

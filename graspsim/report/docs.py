@@ -11,6 +11,7 @@ source                                       made by (its ``command.txt``, or th
 ``docs/results/benchmark/scorecard.json``    ``graspsim benchmark --out out/benchmark``
 ``docs/results/learning/``                   ``graspsim train`` at three budgets, then
                                              ``graspsim benchmark`` of the three policies
+``docs/results/robustness/results.json``     ``graspsim mismatch`` of the learners and their twins
 ============================================ =============================================
 
 :func:`generate` turns them into Markdown pages under ``docs/results/generated/`` (each
@@ -449,6 +450,53 @@ def leaderboard_page(card: Mapping[str, Any] | None, command: str, source: str) 
     return "\n".join(lines)
 
 
+def robustness_page(results: Mapping[str, Any] | None, command: str, source: str) -> str:
+    """The learners against their known-model twins over the mismatch map: coverage, median,
+    worst cell and the failing cells, then each learner's ratio per cell."""
+    if results is None:
+        return _missing(source, command)
+
+    def r3(x: float | None) -> str:  # three decimals: a ratio of 1.098 is within 10 %, 1.10 would not say
+        return "–" if x is None else ("diverged" if math.isinf(float(x)) else f"{float(x):.3f}")
+
+    goal = results.get("learning_measured") or {}
+    scales = results["scales"]
+    rows_ax, cols_ax = list(scales)[:2]
+    rows, cols = scales[rows_ax], scales[cols_ax]
+    noise = results["noise"]
+    version = (results.get("config") or {}).get("version")
+    lines = [_made_by(command, source),
+             f"Truth grid {len(rows)} x {len(cols)} ({rows_ax.replace('_', ' ')} x {cols_ax.replace('_', ' ')}, "
+             f"the truth over the model), {noise['input_noise']:g} % input and {noise['output_noise']:g} % output "
+             f"noise, {len(results['seeds'])} seeds per cell, {results['sweep']['n_runs']} runs"
+             + (f", measured by {version}" if version else "") + ". "
+             "Ratio: the learner's mean J over its twin's (the same controller, estimator and re-plan interval, "
+             "its model the truth and its learning off); within: the ratio at most the factor.", "",
+             "| learner | twin | within | median | worst (cell) | failing cells |", "|---|---|---|---|---|---|"]
+    for name, g in goal.items():
+        worst = g.get("worst_cell")
+        cell = f" ({worst[0]:g}, {worst[1]:g})" if worst else ""
+        fails = [r for r in g["ratios"] if not (r["ratio"] <= g["factor"])]
+        failing = ", ".join(f"({r[rows_ax]:g}, {r[cols_ax]:g}) {r3(r['ratio'])}" for r in fails) or "none"
+        pct = round((g["factor"] - 1) * 100)
+        lines.append(f"| `{name}` | `{g['known']}` | {g['within']}/{g['cells']} within {pct:d} % | "
+                     f"{r3(g['median_ratio'])} | {r3(g['max_ratio'])}{cell} | {failing} |")
+    for name, g in goal.items():
+        by = {(r[rows_ax], r[cols_ax]): r["ratio"] for r in g["ratios"]}
+        lines += ["", f"### `{name}` over `{g['known']}`", "",
+                  f"| {rows_ax.replace('_', ' ')} \\ {cols_ax.replace('_', ' ')} | "
+                  + " | ".join(f"{c:g}" for c in cols) + " |",
+                  "|---|" + "|".join("---" for _ in cols) + "|"]
+        for rv in rows:
+            cells = []
+            for cv in cols:
+                x = by.get((rv, cv))
+                text = r3(x)
+                cells.append(f"**{text}**" if x is not None and not (x <= g["factor"]) else text)
+            lines.append(f"| {rv:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def protocol_speed_page(bench: Mapping[str, Any] | None, command: str, source: str) -> str:
     """Seconds per 20-s run of an external controller by ``act(t, y)`` and by a compiled law."""
     speeds = (bench or {}).get("protocol_run_s")
@@ -579,6 +627,12 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     card = _read_json(lb_dir / "scorecard.json")
     outputs[out_dir / "leaderboard.md"] = leaderboard_page(
         card, command_of(card, lb_dir, "graspsim benchmark"), "docs/results/benchmark/scorecard.json").encode()
+
+    rb_dir = docs / "results" / "robustness"
+    rb = _read_json(rb_dir / "results.json")
+    outputs[out_dir / "robustness.md"] = robustness_page(
+        rb, command_of(rb, rb_dir, "bash scripts/docs_produce.sh robustness"),
+        "docs/results/robustness/results.json").encode()
 
     ln_dir = docs / "results" / "learning"
     ln_cmd = (ln_dir / "command.txt").read_text().strip() if (ln_dir / "command.txt").is_file() else \

@@ -18,8 +18,10 @@ passed apart from the tissue record (``graspsim.params.TissueParams`` holds them
   classical RK4 step over the n-state plant (``work`` is caller-owned scratch, so the
   step allocates nothing); :func:`simulate` runs a force history with it.
 
-On the ``exponential`` model all three reproduce :func:`graspsim.tissue.dynamics` and
-:func:`graspsim.integrator.rk4_step` bit for bit (``tests/test_tissues.py``).
+The RK4 step is written once, :func:`scalar_rk4`, for every state size; the paper's plant
+(:func:`graspsim.integrator.rk4_step`) is its exponential 2-state form. On the ``exponential``
+model all three reproduce :func:`graspsim.tissue.dynamics` and the textbook RK4 of Eq. 3 bit
+for bit (``tests/test_tissues.py``).
 """
 
 from __future__ import annotations
@@ -143,7 +145,7 @@ class Kernels(NamedTuple):
     rk4_step: Callable
     """``rk4_step(x, u, h, mass, damping, prm, work)``: one RK4 step of length h [s] in place.
     The force ``u`` [N] is held over the step. The stages are scalars (``work``, (5, nx), is
-    accepted and not used: see :func:`_scalar_rk4`)."""
+    accepted and not used: see :func:`scalar_rk4`)."""
     rates_njit: Callable
     """``rates_njit(x, u, mass, damping, prm) -> x'`` (allocates its result)."""
     simulate_njit: Callable
@@ -166,7 +168,7 @@ def _make_kernels(force_fn, rate_fn, n_internal: int) -> Kernels:
         for i in range(n_internal):
             out[2 + i] = rate_fn(i, p, v, z, prm)
 
-    rk4_step = _scalar_rk4(force_fn, rate_fn, n_internal)
+    rk4_step = scalar_rk4(force_fn, rate_fn, n_internal)
 
     @njit
     def rates_njit(x, u, mass, damping, prm):
@@ -189,8 +191,16 @@ def _make_kernels(force_fn, rate_fn, n_internal: int) -> Kernels:
     return Kernels(rates, rk4_step, rates_njit, simulate_njit)
 
 
-def _scalar_rk4(force_fn, rate_fn, n_internal: int) -> Callable:
-    """The classical RK4 step of the n-state plant with every stage held in scalars.
+def scalar_rk4(force_fn, rate_fn, n_internal: int, *, returning: bool = False) -> Callable:
+    """The classical RK4 step of the n-state plant with every stage held in scalars: the one RK4
+    of graspsim's plants, written once here for each state size.
+
+    ``returning=False``: ``rk4_step(x, u, h, mass, damping, prm, work)``, in place on ``x``
+    (the kernels'); ``returning=True``: ``rk4_step(x0, .., x{nx-1}, u, h, mass, damping, prm)``
+    returns the new state as a tuple (:func:`graspsim.integrator.rk4_step`, the paper's 2-state
+    plant and the EKFs' mean). The two run the same stage lines. :func:`graspsim.tissues.dispatch.rk4_step`
+    is the run-time-size form for code compiled once for every model (the n-state EKF), in the
+    same order and arithmetic.
 
     The source is written out for this state size (x0..x{nx-1}, one line a state and a
     stage), so the stages never touch memory: with the stages in rows of a scratch array,
@@ -216,8 +226,11 @@ def _scalar_rk4(force_fn, rate_fn, n_internal: int) -> Callable:
                 + f"= stage_rates({', '.join(state)}, u, mass, damping, prm)"]
 
     x = [f"x{j}" for j in range(nx)]
-    src += ["def rk4_step(x, u, h, mass, damping, prm, work):"]
-    src += [f"    x{j} = x[{j}]" for j in range(nx)]
+    if returning:
+        src += [f"def rk4_step({', '.join(x)}, u, h, mass, damping, prm):"]
+    else:
+        src += ["def rk4_step(x, u, h, mass, damping, prm, work):"]
+        src += [f"    x{j} = x[{j}]" for j in range(nx)]
     src += stage("k1", x)
     src += [f"    s{j} = x{j} + 0.5 * h * k1_{j}" for j in range(nx)]
     src += stage("k2", [f"s{j}" for j in range(nx)])
@@ -225,9 +238,14 @@ def _scalar_rk4(force_fn, rate_fn, n_internal: int) -> Callable:
     src += stage("k3", [f"t{j}" for j in range(nx)])
     src += [f"    w{j} = x{j} + h * k3_{j}" for j in range(nx)]
     src += stage("k4", [f"w{j}" for j in range(nx)])
-    src += [f"    x[{j}] = x{j} + h / 6.0 * (k1_{j} + 2.0 * k2_{j} + 2.0 * k3_{j} + k4_{j})" for j in range(nx)]
+    final = [f"x{j} + h / 6.0 * (k1_{j} + 2.0 * k2_{j} + 2.0 * k3_{j} + k4_{j})" for j in range(nx)]
+    if returning:
+        src += [f"    return ({', '.join(final)},)"]
+    else:
+        src += [f"    x[{j}] = {final[j]}" for j in range(nx)]
     namespace = {"force_fn": force_fn, "rate_fn": rate_fn, "jaw_acceleration": jaw_acceleration}
-    code = compile("\n".join(src) + "\n", f"<graspsim.tissues.dynamics rk4_step nx={nx}>", "exec")
+    where = f"<graspsim.tissues.dynamics rk4_step nx={nx}{' returning' if returning else ''}>"
+    code = compile("\n".join(src) + "\n", where, "exec")
     exec(code, namespace)  # noqa: S102 -- our own generated source, no input from outside
     namespace["stage_rates"] = register_jitable(inline="always")(namespace["stage_rates"])
     return register_jitable(inline="always")(namespace["rk4_step"])
