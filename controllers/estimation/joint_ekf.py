@@ -86,6 +86,7 @@ Jacobian), rows 0 and 1 of F, and the columns (or the row) of the update."""
 
 @register_jitable
 def joint_ekf_parameters(ep, s):
+    """The current estimate (alpha [N], beta [1/m], d [kg/s]); d is the model's when not estimated."""
     a = np.exp(s[2])
     b = np.exp(s[3])
     d = np.exp(s[4]) if ep[AT.n_params] > 2.5 else ep[AT.d]
@@ -243,6 +244,8 @@ def joint_ekf_predict(ep, s, u):
 
 @register_jitable
 def joint_ekf_covariance(ep, s, out):
+    """The covariance of (alpha, beta, d) into ``out`` (3, 3), from that of the log-parameters to
+    first order (the delta method: C_ij = P_ij theta_i theta_j); zero rows for what is not estimated."""
     n = 2 + int(ep[AT.n_params])
     a, b, d = joint_ekf_parameters(ep, s)
     scale = (a, b, d)
