@@ -62,7 +62,6 @@ for target in "${targets[@]}"; do
       "${cmd[@]}"
       mkdir -p docs/results/robustness
       cp out/robustness/results.json docs/results/robustness/
-      cp out/robustness/mismatch_learning_measured.png docs/results/robustness/
       echo "${cmd[*]}" > docs/results/robustness/command.txt
       ;;
     sb3)
