@@ -112,7 +112,7 @@ class RLSParams(EstimatorHead):
 AT = RLSParams.at()
 """Offsets of :class:`RLSParams` in the packed parameters."""
 STATE = layout("RLSState", samples=1, last_position=1, alpha=1, beta=1, damping=1, c_aa=1, c_ab=1, c_bb=1,
-               c_dd=1, c_ad=1, c_bd=1, h_u=3, h_p=3, spare=3, grid=0)
+               c_dd=1, c_ad=1, c_bd=1, h_u=3, h_p=3, grid=0)
 """The state array: samples seen, the last position, the estimate (alpha, beta, d) and its
 covariance (aa, ab, bb, dd, ad, bd), H[u] and H[p] (w, w', w''), then one :data:`POINT` per
 grid point from ``grid`` on."""

@@ -55,6 +55,7 @@ from graspsim.controllers.estimation.joint_ekf import (
 )
 from graspsim.controllers.estimation.joint_ekf import STATE as JOINT
 from graspsim.controllers.estimation.layout import HEAD_AT
+from graspsim.controllers.estimation.registry import ONLINE
 from graspsim.errors import require_choice
 
 __all__ = ["ESTIMATORS", "KIND_EKF", "KIND_RLS", "OnlineEstimator", "check_estimator", "estimate_report",
@@ -62,8 +63,8 @@ __all__ = ["ESTIMATORS", "KIND_EKF", "KIND_RLS", "OnlineEstimator", "check_estim
            "log_covariances", "replay", "settings_dict"]
 """The names this module defines; the estimators' settings and builders are re-exported from their modules."""
 
-ESTIMATORS = ("joint_ekf", "rls")
-"""Names of the estimators of this module (:mod:`graspsim.controllers.estimation.registry`)."""
+ESTIMATORS = ONLINE
+"""Names of the estimators this module dispatches to (:data:`graspsim.controllers.estimation.registry.ONLINE`)."""
 
 
 @register_jitable

@@ -21,12 +21,15 @@ ESTIMATORS: dict[str, str] = {
 }
 """Every estimator by name, with what it estimates from what."""
 
+ONLINE = ("joint_ekf", "rls")
+"""The online estimators of the tissue's parameters (:mod:`graspsim.controllers.estimation.identification`)."""
+
 ACCEPTED: dict[str, tuple[tuple[str, ...], str]] = {
     "mpc": (("ekf", "measurement"), "it plans from a state with the model's parameters; "
             "mpc-adaptive is the MPC on the joint EKF"),
     "mpc-robust": (("ekf", "measurement", "joint_ekf"), "its tree plans from a state; the joint EKF "
                    "re-centres the tree with adapt"),
-    "fldb-adaptive": (("joint_ekf", "rls"), "it needs the parameters' estimates; "
+    "fldb-adaptive": (ONLINE, "it needs the parameters' estimates; "
                       "fldb-adaptive@model=truth is its twin with learning off"),
 }
 """Per controller family: (the names it accepts, why those)."""

@@ -34,6 +34,7 @@ from graspsim.controllers import make
 from graspsim.errors import ConfigError, require_positive
 from graspsim.presets import Scenario
 from graspsim.runner import run
+from graspsim.tissue import tissue_force
 from graspsim.tissues import dynamics as D
 
 FD_STEP = 1e-4
@@ -75,7 +76,7 @@ def information(scenario: Scenario, taus: Sequence[float], g: Sequence[float], n
     x = D.simulate(truth, forces, h=dt, **jaw)[1:]
     n = len(taus)
     # equation error: phi_i = z_i - F_e(p) along the noise-free trajectory
-    fe = tis.alpha * np.expm1(tis.beta * x[:, 0])
+    fe = tissue_force(x[:, 0], tis.alpha, tis.beta)
     phi = x[:, 2:2 + n] - fe[:, None]
     sw = noise_pct / 100 * tis.peak_force
     i_ee = phi.T @ phi / sw**2
@@ -117,7 +118,7 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
                                 result["crb_std"]["output_error"], result["std_lower_bound"]):
         lines.append(f"{t:7.3g}  {gi:6.3f}  {a:9.3g}  {b:9.3g}  {lb:9.3g}  {lb / gi if gi else float('inf'):8.3g}")
     lines += ["", "output-error information, principal directions (std along each, then the direction over g_i):"]
-    for w, s, col in zip(result["eigenvalues"], result["eigen_std"], np.array(result["eigenvectors"]).T):
+    for s, col in zip(result["eigen_std"], np.array(result["eigenvectors"]).T):
         lines.append(f"std {s:9.3g}  " + " ".join(f"{c:+.2f}" for c in col))
     return lines
 

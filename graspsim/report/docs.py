@@ -84,11 +84,11 @@ def fmt(x: float | None, digits: int = 3, *, sci: bool = False) -> str:
     return f"{mantissa}e{int(exponent)}"
 
 
-def ratio(x: float | None) -> str:
-    """A ratio to the paper's value, two decimals."""
+def ratio(x: float | None, digits: int = 2) -> str:
+    """A ratio (to the paper's value, to a twin's), ``digits`` decimals."""
     if x is None:
         return "–"
-    return "diverged" if math.isinf(float(x)) else f"{float(x):.2f}"
+    return "diverged" if math.isinf(float(x)) else f"{float(x):.{digits}f}"
 
 
 def _read_json(path: Path) -> Any | None:
@@ -455,10 +455,7 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
     worst cell and the failing cells, then each learner's ratio per cell."""
     if results is None:
         return _missing(source, command)
-
-    def r3(x: float | None) -> str:  # three decimals: a ratio of 1.098 is within 10 %, 1.10 would not say
-        return "–" if x is None else ("diverged" if math.isinf(float(x)) else f"{float(x):.3f}")
-
+    # ratios to three decimals: 1.098 is within 10 %, "1.10" would not say
     goal = results.get("learning_measured") or {}
     scales = results["scales"]
     rows_ax, cols_ax = list(scales)[:2]
@@ -477,10 +474,10 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
         worst = g.get("worst_cell")
         cell = f" ({worst[0]:g}, {worst[1]:g})" if worst else ""
         fails = [r for r in g["ratios"] if not (r["ratio"] <= g["factor"])]
-        failing = ", ".join(f"({r[rows_ax]:g}, {r[cols_ax]:g}) {r3(r['ratio'])}" for r in fails) or "none"
+        failing = ", ".join(f"({r[rows_ax]:g}, {r[cols_ax]:g}) {ratio(r['ratio'], 3)}" for r in fails) or "none"
         pct = round((g["factor"] - 1) * 100)
         lines.append(f"| `{name}` | `{g['known']}` | {g['within']}/{g['cells']} within {pct:d} % | "
-                     f"{r3(g['median_ratio'])} | {r3(g['max_ratio'])}{cell} | {failing} |")
+                     f"{ratio(g['median_ratio'], 3)} | {ratio(g['max_ratio'], 3)}{cell} | {failing} |")
     for name, g in goal.items():
         by = {(r[rows_ax], r[cols_ax]): r["ratio"] for r in g["ratios"]}
         lines += ["", f"### `{name}` over `{g['known']}`", "",
@@ -491,7 +488,7 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
             cells = []
             for cv in cols:
                 x = by.get((rv, cv))
-                text = r3(x)
+                text = ratio(x, 3)
                 cells.append(f"**{text}**" if x is not None and not (x <= g["factor"]) else text)
             lines.append(f"| {rv:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
