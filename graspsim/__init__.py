@@ -1,6 +1,6 @@
 """graspsim: a surgical grasper squeezing soft tissue, and controllers that track a grasp.
 
-The physics of the paper (Eq. 1-5) written once (:mod:`graspsim.tissue`,
+The physics of the paper (Eq. 1-5) written once (:mod:`graspsim.tissues.exponential`,
 :mod:`graspsim.reference`, :mod:`graspsim.cost`), two plants behind one
 interface (:mod:`graspsim.plants`), one closed-loop runner (:mod:`graspsim.runner`).
 """

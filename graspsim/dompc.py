@@ -17,7 +17,7 @@ and optimal costs with :class:`graspsim.controllers.optimal.transcription.Colloc
   state, the time tau' = 1, and the Lagrange polynomial through the collocation points in
   theta = (tau - t_k) / h give the model those very values at the collocation points.
 
-The dynamics are :func:`graspsim.tissue.casadi_dynamics` (Eq. 3). IPOPT solves do-mpc's NLP to
+The dynamics are :func:`graspsim.tissues.exponential.casadi_dynamics` (Eq. 3). IPOPT solves do-mpc's NLP to
 ``tol`` on its scaled problem (states scaled by the maximum position and velocity, the cost
 state by 100 N^2 s, the time by h).
 """
@@ -31,7 +31,7 @@ import numpy as np
 
 from graspsim.controllers.optimal.transcription import CollocationProblem
 from graspsim.cost import stage_cost
-from graspsim.tissue import casadi_dynamics
+from graspsim.tissues.exponential import casadi_dynamics
 
 
 def available() -> bool:

@@ -11,26 +11,34 @@ import math
 from dataclasses import dataclass, fields
 
 from graspsim.errors import require_nonnegative, require_positive
+from graspsim.tissues.exponential import ExponentialParams
 
 
 @dataclass(frozen=True)
 class TissueParams:
-    """Lumped jaw mass on exponential tissue, Eq. 1 (liver values of Sec. V)."""
+    """The paper's plant, Eq. 1: the lumped jaw (m, d) and its actuator limit on the exponential
+    law's alpha, beta (liver values of Sec. V). The law itself, its record and its defaults, is
+    :mod:`graspsim.tissues.exponential`; :attr:`law` is this plant's record of it."""
 
     mass: float = 2.0
     """m: lumped mass of the jaw and tissue in [kg]."""
     damping: float = 0.5
     """d: tissue viscosity in [kg/s] (= N s/m)."""
-    alpha: float = 25.0
-    """alpha: force scale of the exponential law in [N]."""
-    beta: float = 15.0
-    """beta: stiffening rate of the exponential law in [1/m]."""
+    alpha: float = ExponentialParams.alpha
+    """alpha: force scale of the exponential law in [N]; default: the law's, ``ExponentialParams``."""
+    beta: float = ExponentialParams.beta
+    """beta: stiffening rate of the exponential law in [1/m]; default: the law's, ``ExponentialParams``."""
     peak_force: float = 50.0
     """Largest force the actuator can apply, in [N] (Sec. V: "maximum control input is 50N")."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
             require_positive(f"tissue.{f.name}", getattr(self, f.name))
+
+    @property
+    def law(self) -> ExponentialParams:
+        """The tissue law of this plant as a :mod:`graspsim.tissues` record (its alpha and beta)."""
+        return ExponentialParams(alpha=self.alpha, beta=self.beta)
 
     @property
     def max_position(self) -> float:

@@ -55,7 +55,6 @@ from graspsim.noise import NoiseSpec, validate_seed
 from graspsim.params import CostWeights, TissueParams
 from graspsim.reference import Reference, ReferenceSpec, sampled_reference
 from graspsim.tissues.base import TissueRecord
-from graspsim.tissues.exponential import ExponentialParams
 
 COST_STATES = ("measured", "true")
 COST_CONTROLS = ("applied", "commanded")
@@ -164,7 +163,7 @@ class Scenario:
     def plant_record(self) -> TissueRecord:
         """The plant's tissue record: ``plant_tissue``, or the exponential law of ``tissue``."""
         if self.plant_tissue is None:
-            return ExponentialParams.from_tissue(self.tissue)
+            return self.tissue.law
         return self.plant_tissue
 
     @property
@@ -190,7 +189,7 @@ class Scenario:
     def belief_record(self) -> TissueRecord:
         """The controllers' tissue law: ``model_tissue``, or the exponential law of ``belief``."""
         if self.model_tissue is None:
-            return ExponentialParams.from_tissue(self.belief)
+            return self.belief.law
         return self.model_tissue
 
     @property

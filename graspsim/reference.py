@@ -28,7 +28,7 @@ import numpy as np
 
 from graspsim.errors import ConfigError, require_choice, require_nonnegative, require_positive
 from graspsim.params import TissueParams
-from graspsim.tissue import steady_input, steady_position
+from graspsim.tissues.exponential import steady_input, steady_position
 
 CORNER_SHAPES = ("cosine", "parabolic")
 

@@ -19,7 +19,7 @@ import numpy as np
 from graspsim.controllers.optimal.transcription import CollocationSolution
 from graspsim.cost import stage_cost
 from graspsim.errors import SolverError
-from graspsim.tissue import acceleration, tissue_stiffness
+from graspsim.tissues.exponential import acceleration, tissue_stiffness
 
 
 def pontryagin_residual(sol: CollocationSolution, scenario) -> dict[str, float]:

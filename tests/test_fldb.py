@@ -17,7 +17,7 @@ from graspsim.params import TissueParams
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
-from graspsim.tissue import casadi_dynamics, tissue_stiffness
+from graspsim.tissues.exponential import casadi_dynamics, tissue_stiffness
 
 EPS = np.finfo(float).eps
 PAPER_J = {"fldb": 9.145e-5, "pid": 5.850e-4}  # Sec. V, no noise

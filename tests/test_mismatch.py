@@ -17,7 +17,7 @@ from graspsim.errors import ConfigError
 from graspsim.experiments import grammar, mismatch
 from graspsim.params import CostWeights, TissueParams
 from graspsim.presets import Conventions, Scenario
-from graspsim.tissue import steady_input
+from graspsim.tissues.exponential import steady_input
 
 LIVER = TissueParams()
 BELIEF = TissueParams(mass=2.5, damping=0.8, alpha=40.0, beta=12.0)

@@ -68,7 +68,7 @@ def test_free_end_effect_decays_with_the_slow_optimal_pole(short, open_loop):
     """
     import scipy.linalg as sla
 
-    from graspsim.tissue import linearization
+    from graspsim.tissues.exponential import linearization
 
     A, B = linearization(0.0, short.tissue)
     rho = short.weights.rho(short.tissue)

@@ -60,6 +60,17 @@ def test_robust_grid_and_bad_input():
         make("mpc-robust", scenario_scale=(2.0, 0.5))
 
 
+@pytest.mark.parametrize("name", ["mpc-adaptive", "mpc-robust"])
+def test_exponential_only_controllers_name_the_believed_model_they_refuse(name):
+    """mpc-adaptive learns and mpc-robust scales the exponential law's alpha, beta: another believed
+    law is refused with a ConfigError that names it, before any work."""
+    from graspsim import tissues
+
+    sc = Scenario(reference_spec=SHORT, model_tissue=tissues.make("qlv"))
+    with pytest.raises(ConfigError, match=r"model_tissue: got 'qlv'.*exponential model"):
+        make(name).reset(sc)
+
+
 def test_robust_cli_refuses_too_many_scenarios(tmp_path, capsys):
     """Exit 2 with one line naming the count and what is allowed, writing nothing."""
     out = tmp_path / "out"

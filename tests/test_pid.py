@@ -14,7 +14,7 @@ from graspsim.errors import ConfigError
 from graspsim.presets import Conventions, Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
-from graspsim.tissue import linearization
+from graspsim.tissues.exponential import linearization
 
 EPS = np.finfo(float).eps
 

@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from graspsim import tissue
 from graspsim.controllers import make
 from graspsim.crosscheck import POSITION_TOLERANCE, VELOCITY_TOLERANCE, compare
 from graspsim.errors import ConfigError, GraspsimError
 from graspsim.plants import callbacks, make_plant
 from graspsim.plants.mujoco import MujocoPlant, load_model
 from graspsim.presets import Conventions, Scenario
+from graspsim.tissues import exponential as tissue
 
 
 @pytest.mark.parametrize("backend", ["ode", "mujoco"])

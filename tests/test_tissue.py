@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from graspsim import tissue
 from graspsim.params import TissueParams
+from graspsim.tissues import exponential as tissue
 
 
 def test_numpy_and_casadi_dynamics_agree_on_random_states():

@@ -20,14 +20,13 @@ from numba.extending import register_jitable
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from graspsim import tissue as paper
 from graspsim import tissues
 from graspsim.errors import ConfigError
 from graspsim.integrator import rk4_step as paper_rk4_step
 from graspsim.params import TissueParams
 from graspsim.tissues import dynamics as D
+from graspsim.tissues import exponential as paper
 from graspsim.tissues.base import TissueModel, TissueRecord, check_number, set_field
-from graspsim.tissues.exponential import ExponentialParams
 from graspsim.tissues.qlv import QLVParams
 
 JAW = {"mass": 2.0, "damping": 0.5}  # Sec. V, liver
@@ -73,7 +72,7 @@ def test_registry_holds_the_four_models_with_their_state_counts():
 
 
 def test_exponential_defaults_are_the_papers_liver():
-    assert ExponentialParams.from_tissue(TissueParams()) == tissues.make("exponential")
+    assert TissueParams().law == tissues.make("exponential")
     assert tissues.make("exponential").packed().tolist() == [25.0, 15.0]
 
 

@@ -29,8 +29,8 @@ from graspsim.controllers.core.lawparams import (
 from graspsim.controllers.estimation.identification import ident_correct, ident_parameters, ident_predict, ident_state
 from graspsim.controllers.estimation.state_ekf import ekf_correct, ekf_n_correct, ekf_n_predict, ekf_predict
 from graspsim.controllers.policy.linear import linear_policy_law
-from graspsim.tissue import inverse_dynamics
 from graspsim.tissues import dispatch
+from graspsim.tissues.exponential import inverse_dynamics
 
 TABLE = 0
 """u_k = table[k, 0]: feedforward, optimal open loop, one MPC plan."""

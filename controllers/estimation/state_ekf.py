@@ -6,7 +6,7 @@ Model, discretised at the sample period dt (the control is held over it):
   plant's own integrator) under the commanded force, limited to +-peak force;
 * covariance: P <- F P F^T + Q with F = I + A dt + (A dt)^2 / 2 the transition of the
   linearisation A(x1) = [[0, 1], [-k(x1)/m, -d/m]], k = alpha beta exp(beta x1)
-  (:func:`graspsim.tissue.tissue_stiffness`), and Q = sigma_w^2 G G^T for a force
+  (:func:`graspsim.tissues.exponential.tissue_stiffness`), and Q = sigma_w^2 G G^T for a force
   disturbance of std sigma_w held over the period, G = (dt^2 / (2m), dt/m);
 * measurement: y1 = x1 + v_p, v_p ~ N(0, sigma_p^2) and, where the scenario measures it (the
   ``position_velocity`` convention, the paper's), y2 = x2 + v_v, v_v ~ N(0, sigma_v^2), processed
@@ -19,8 +19,8 @@ Model, discretised at the sample period dt (the control is held over it):
 
 Each sample the filter first corrects with y_k (giving x_hat_{k|k}), then predicts
 with u_k (x_hat_{k+1|k}). The filter state is the flat float64 array
-``(x1, x2, P (2 x 2, row-major), scratch (2))`` (:data:`STATE`) and its parameters
-``(m, d, alpha, beta, dt, sigma_w^2, sigma_p^2, peak_force, sigma_v^2, use_velocity)``, so the same
+``(x1, x2, P (2 x 2, row-major), scratch (2))`` (:data:`STATE`) and its parameters the packed
+:class:`EKFParams` (read through :data:`AT`), so the same
 ``register_jitable`` functions run in Python and inside the compiled loop
 (:data:`graspsim.controllers.core.laws.TABLE_EKF`).
 
@@ -40,9 +40,8 @@ relative; ``tests/test_belief.py`` checks 1e-9); it differs from the exact Jacob
 RK4 step by O((A dt)^3) (~1e-10 at 0.1 ms). Q = sigma_w^2 G G^T, G = (dt^2/(2m), dt/m,
 dt^2/(2m) dz_i'/dx2): the held force disturbance enters x2, x1 through it, and each z_i
 through its rate's dependence on x2. Filter state ``(x (nx), P (nx^2, row-major), scratch)``
-(:func:`ekf_n_layout`), parameters ``(m, d, dt, sigma_w^2, sigma_p^2, peak_force, model
-index, nx, FD step, sigma_v^2, use_velocity, prm...)``. The exponential belief keeps the specialised 2-state filter (its
-numbers bit for bit).
+(:func:`ekf_n_layout`), parameters the packed :class:`EKFNParams` (:data:`N_AT`). The
+exponential belief keeps the specialised 2-state filter (its numbers bit for bit).
 """
 
 from __future__ import annotations
@@ -52,12 +51,43 @@ from dataclasses import dataclass
 import numpy as np
 from numba.extending import register_jitable
 
+from graspsim.controllers.core.lawparams import LawParams
 from graspsim.controllers.estimation.kalman import scalar_update
 from graspsim.controllers.estimation.layout import layout
 from graspsim.errors import ConfigError, require_nonnegative, require_positive
 from graspsim.integrator import rk4_step
-from graspsim.tissue import tissue_stiffness
 from graspsim.tissues import dispatch
+from graspsim.tissues.exponential import tissue_stiffness
+
+
+@dataclass(frozen=True, eq=False)
+class EKFParams(LawParams):
+    """The 2-state filter's parameters: the believed plant, the sample period and the noise it assumes."""
+
+    m: float
+    """The model's jaw mass [kg]."""
+    d: float
+    """The model's damping [kg/s]."""
+    alpha: float
+    """The model's alpha [N] (Eq. 1)."""
+    beta: float
+    """The model's beta [1/m] (Eq. 1)."""
+    dt: float
+    """Sample period [s]."""
+    q_w: float
+    """Input noise variance sigma_w^2 [N^2] (process noise)."""
+    r_p: float
+    """Position noise variance sigma_p^2 [m^2]."""
+    peak_force: float
+    """The actuator's limit [N]: the command is clipped to it, as the plant does."""
+    r_v: float
+    """Velocity noise variance sigma_v^2 [m^2/s^2]."""
+    use_velocity: float
+    """1: correct with the measured velocity too; 0: the position alone."""
+
+
+AT = EKFParams.at()
+"""Offsets of :class:`EKFParams` in the packed parameters."""
 
 STATE = layout("EKFState", x=2, P=4, row=2)
 """The 2-state filter's state: x1, x2, P (2 x 2, row-major), the update's scratch row."""
@@ -69,15 +99,16 @@ N_STATE = STATE.size
 def ekf_correct(params, state, y1, y2):
     """Measurement update with the position ``y1`` [m] and, if used and not NaN, the velocity
     ``y2`` [m/s], in place (two scalar updates: the noises are independent); returns nothing."""
-    scalar_update(state, STATE.x, STATE.P, 2, 2, 0, y1, params[6], STATE.row)
-    if params[9] > 0.5 and not np.isnan(y2):
-        scalar_update(state, STATE.x, STATE.P, 2, 2, 1, y2, params[8], STATE.row)
+    scalar_update(state, STATE.x, STATE.P, 2, 2, 0, y1, params[AT.r_p], STATE.row)
+    if params[AT.use_velocity] > 0.5 and not np.isnan(y2):
+        scalar_update(state, STATE.x, STATE.P, 2, 2, 1, y2, params[AT.r_v], STATE.row)
 
 
 @register_jitable(inline="always")
 def ekf_predict(params, state, u):
     """Time update over one sample under the held force ``u`` [N], in place."""
-    m, d, alpha, beta, dt, qw, umax = params[0], params[1], params[2], params[3], params[4], params[5], params[7]
+    m, d, alpha, beta = params[AT.m], params[AT.d], params[AT.alpha], params[AT.beta]
+    dt, qw, umax = params[AT.dt], params[AT.q_w], params[AT.peak_force]
     ua = min(max(u, -umax), umax)
     x1, x2 = state[0], state[1]
     p11, p12, p22 = state[STATE.P], state[STATE.P + 1], state[STATE.P + 3]
@@ -167,10 +198,11 @@ def initial_state(settings: EKFSettings, x0=(0.0, 0.0)) -> np.ndarray:
 
 
 def ekf_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
-    """The filter's parameter array for ``scenario`` (layout in the module docstring)."""
+    """The filter's packed :class:`EKFParams` for ``scenario``."""
     sw, sp, sv, use_v = settings.resolve(scenario)
     m, d, a, b, peak = scenario.belief.as_array()  # the model, never the plant (presets)
-    return np.array([m, d, a, b, scenario.conventions.sample_period, sw**2, sp**2, peak, sv**2, float(use_v)])
+    return EKFParams(m=m, d=d, alpha=a, beta=b, dt=scenario.conventions.sample_period, q_w=sw**2, r_p=sp**2,
+                     peak_force=peak, r_v=sv**2, use_velocity=float(use_v)).pack()
 
 
 class _Filter:
@@ -287,9 +319,43 @@ FD_STEP = 1e-6
 """Relative step of the central differences of the model's force and rates (module docstring)."""
 INITIAL_INTERNAL_STD = 1e-6
 """Std of the initial internal states (their units, N for QLV): the tissue starts at rest, known."""
-EKF_N_HEADER = 11
-"""Parameters before the model's packed ``prm``: m, d, dt, sigma_w^2, sigma_p^2, peak, model, nx, FD step,
-sigma_v^2, use_velocity."""
+
+
+@dataclass(frozen=True, eq=False)
+class EKFNParams(LawParams):
+    """The n-state filter's parameters: the believed jaw, the noise it assumes and the believed
+    tissue model (its registry index and packed values)."""
+
+    ARRAY_FIELD = "prm"
+
+    m: float
+    """The model's jaw mass [kg]."""
+    d: float
+    """The model's damping [kg/s]."""
+    dt: float
+    """Sample period [s]."""
+    q_w: float
+    """Input noise variance sigma_w^2 [N^2] (process noise)."""
+    r_p: float
+    """Position noise variance sigma_p^2 [m^2]."""
+    peak_force: float
+    """The actuator's limit [N]."""
+    model: float
+    """The belief's index in :mod:`graspsim.tissues.dispatch`."""
+    nx: float
+    """State dimension 2 + n_internal."""
+    fd_step: float
+    """Relative step of the central differences (:data:`FD_STEP`)."""
+    r_v: float
+    """Velocity noise variance sigma_v^2 [m^2/s^2]."""
+    use_velocity: float
+    """1: correct with the measured velocity too; 0: the position alone."""
+    prm: np.ndarray
+    """The belief's packed tissue values (:meth:`graspsim.tissues.base.TissueRecord.packed`)."""
+
+
+N_AT = EKFNParams.at()
+"""Offsets of :class:`EKFNParams` in the packed parameters."""
 
 
 def ekf_n_layout(nx: int) -> int:
@@ -301,21 +367,21 @@ def ekf_n_layout(nx: int) -> int:
 def ekf_n_correct(params, state, y1, y2):
     """Measurement update of the n-state filter with the position ``y1`` [m] and, if used and not
     NaN, the velocity ``y2`` [m/s], in place."""
-    nx = int(params[7])
+    nx = int(params[N_AT.nx])
     row = nx + nx * nx + 5 * nx + 3 * nx * nx  # scratch (ekf_n_layout)
-    scalar_update(state, 0, nx, nx, nx, 0, y1, params[4], row)
-    if params[10] > 0.5 and not np.isnan(y2):
-        scalar_update(state, 0, nx, nx, nx, 1, y2, params[9], row)
+    scalar_update(state, 0, nx, nx, nx, 0, y1, params[N_AT.r_p], row)
+    if params[N_AT.use_velocity] > 0.5 and not np.isnan(y2):
+        scalar_update(state, 0, nx, nx, nx, 1, y2, params[N_AT.r_v], row)
 
 
 @register_jitable
 def ekf_n_predict(params, state, u):
     """Time update of the n-state filter over one sample under the held force ``u`` [N], in place."""
-    m, d, dt, qw, umax = params[0], params[1], params[2], params[3], params[5]
-    model = params[6]
-    nx = int(params[7])
-    step = params[8]
-    prm = params[EKF_N_HEADER:]
+    m, d, dt, qw, umax = params[N_AT.m], params[N_AT.d], params[N_AT.dt], params[N_AT.q_w], params[N_AT.peak_force]
+    model = params[N_AT.model]
+    nx = int(params[N_AT.nx])
+    step = params[N_AT.fd_step]
+    prm = params[N_AT.prm:]
     ua = min(max(u, -umax), umax)
     n2 = nx * nx
     po = nx
@@ -377,9 +443,9 @@ def ekf_n_params(scenario, settings: EKFSettings = EKFSettings()) -> np.ndarray:
     sw, sp, sv, use_v = settings.resolve(scenario)
     rec = scenario.belief_record
     m, d, _, _, peak = scenario.belief.as_array()  # the model, never the plant (presets)
-    head = [m, d, scenario.conventions.sample_period, sw**2, sp**2, peak,
-            float(dispatch.index_of(rec)), float(2 + rec.n_internal), FD_STEP, sv**2, float(use_v)]
-    return np.concatenate([np.array(head, dtype=np.float64), rec.packed()])
+    return EKFNParams(m=m, d=d, dt=scenario.conventions.sample_period, q_w=sw**2, r_p=sp**2, peak_force=peak,
+                      model=float(dispatch.index_of(rec)), nx=float(2 + rec.n_internal), fd_step=FD_STEP,
+                      r_v=sv**2, use_velocity=float(use_v), prm=rec.packed()).pack()
 
 
 def ekf_n_initial_state(settings: EKFSettings, nx: int, x0=None) -> np.ndarray:
@@ -400,7 +466,7 @@ class ExtendedKalmanFilterN(_Filter):
     def __init__(self, scenario, settings: EKFSettings = EKFSettings()) -> None:
         self.settings = settings
         self.params = ekf_n_params(scenario, settings)
-        self.nx = int(self.params[7])
+        self.nx = int(self.params[N_AT.nx])
         self.state = ekf_n_initial_state(settings, self.nx)
 
     @property
@@ -421,4 +487,4 @@ def estimator(scenario, settings: EKFSettings = EKFSettings()):
     if scenario.model_tissue is None:
         return laws.TABLE_EKF, ekf_params(scenario, settings), initial_state(settings), ekf_correct
     params = ekf_n_params(scenario, settings)
-    return laws.TABLE_EKF_TISSUE, params, ekf_n_initial_state(settings, int(params[7])), ekf_n_correct
+    return laws.TABLE_EKF_TISSUE, params, ekf_n_initial_state(settings, int(params[N_AT.nx])), ekf_n_correct

@@ -34,8 +34,8 @@ from graspsim import tissues
 from graspsim.controllers.core import laws
 from graspsim.controllers.core.base import CompiledLaw, Controller, register
 from graspsim.controllers.core.lawparams import TableParams
-from graspsim.tissue import inverse_dynamics
 from graspsim.tissues.base import TissueRecord
+from graspsim.tissues.exponential import inverse_dynamics
 
 REFERENCE_STEP = 1e-3
 """RK4 step [s] of the internal states along the reference (error O(h^4), see the module)."""

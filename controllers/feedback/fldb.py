@@ -11,7 +11,7 @@ with a1 = -(4.82/ts)^2, a2 = -1.82 * 4.82/ts, a3 = -a1 (Eq. 11), ts the settling
 time of a step (0.1 s in Sec. V). r(t) is the reference position x1r(t).
 
 The law is :func:`graspsim.controllers.core.laws.fldb_law`, which inverts the model through
-:func:`graspsim.tissue.inverse_dynamics` (the physics is not written again here).
+:func:`graspsim.tissues.exponential.inverse_dynamics` (the physics is not written again here).
 It is evaluated at each sample t_k on the measured (y1, y2) and held over the
 period, so the sampled closed loop follows T(s) up to an O(dt) error.
 

@@ -86,7 +86,7 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
     def check(self, scenario) -> None:
         super().check(scenario)
         if scenario.model_tissue is not None:
-            raise ConfigError("model_tissue", scenario.belief_record.name,
+            raise ConfigError("model_tissue", scenario.belief_record.model,
                               "allowed: the exponential model for mpc-adaptive (the joint EKF learns its alpha, beta)")
         joint_ekf_params(scenario, self.joint_ekf)  # refuses bad settings before any work
 

@@ -6,7 +6,8 @@ the feedforward u_ff of Eq. 1 at the applied samples' midpoints. The kinematics 
 do not depend on the model, so :class:`KinematicTables` samples them once per run: at the
 samples' midpoints (the feedforward) and at the collocation points and mesh of the re-plans on
 the mesh of t = 0 (the windows); a re-plan evaluates only Eq. 5 and Eq. 1 on its model
-(:func:`graspsim.tissue.steady_input`, :func:`graspsim.tissue.inverse_dynamics`). These equal the
+(:func:`~graspsim.tissues.exponential.steady_input`,
+:func:`~graspsim.tissues.exponential.inverse_dynamics`). These equal the
 model's :meth:`CollocationProblem.reference_table` windows and
 :func:`~graspsim.controllers.feedback.feedforward.feedforward_force` to round-off (``tests/test_mpc_adaptive.py``).
 """
@@ -16,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from graspsim.controllers.optimal.transcription import ReferenceWindow
-from graspsim.tissue import inverse_dynamics, steady_input
+from graspsim.tissues.exponential import inverse_dynamics, steady_input
 
 
 class KinematicTables:

@@ -458,7 +458,7 @@ class RobustMPC(JointEKFEstimate, MPC):
     def check(self, scenario) -> None:
         super().check(scenario)
         if scenario.model_tissue is not None:
-            raise ConfigError("model_tissue", scenario.belief_record.name,
+            raise ConfigError("model_tissue", scenario.belief_record.model,
                               "allowed: the exponential model for mpc-robust (its scenarios scale alpha, beta)")
         if self.estimator == "joint_ekf":
             joint_ekf_params(scenario, self.joint_ekf)  # refuses bad settings before any work

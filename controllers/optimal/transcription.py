@@ -116,7 +116,6 @@ from graspsim.params import CostWeights, TissueParams
 from graspsim.reference import Reference
 from graspsim.tissues.base import TissueRecord
 from graspsim.tissues.dynamics import casadi_rates
-from graspsim.tissues.exponential import ExponentialParams
 
 SCHEMES = ("radau", "legendre")
 CONTROLS = ("collocation", "hold")
@@ -811,7 +810,7 @@ def feedforward_samples(options: TranscriptionOptions, reference: Reference, n: 
 def model_record(tissue: TissueParams, model: TissueRecord | None = None) -> TissueRecord:
     """The belief's tissue law: ``model``, or the exponential law of ``tissue`` (Eq. 1)."""
     if model is None:
-        return ExponentialParams.from_tissue(tissue)
+        return tissue.law
     if not isinstance(model, TissueRecord):
         raise ConfigError("model", model, "allowed: a graspsim.tissues record or None")
     return model

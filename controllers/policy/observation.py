@@ -39,7 +39,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from graspsim.errors import ConfigError
-from graspsim.tissue import steady_input
+from graspsim.tissues.exponential import steady_input
 
 MEASUREMENTS = ("position_velocity", "position")
 

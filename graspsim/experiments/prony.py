@@ -34,8 +34,8 @@ from graspsim.controllers import make
 from graspsim.errors import ConfigError, require_positive
 from graspsim.presets import Scenario
 from graspsim.runner import run
-from graspsim.tissue import tissue_force
 from graspsim.tissues import dynamics as D
+from graspsim.tissues.exponential import tissue_force
 
 FD_STEP = 1e-4
 """Central-difference step in g [-]: the plant is smooth in g (affine in its force), so the

@@ -21,7 +21,7 @@ import numpy as np
 
 from graspsim.errors import ConfigError, GraspsimError
 from graspsim.plants.native import HEADER_N, TAG, TAG_N, native_act_dyn_callback, native_passive_callback
-from graspsim.tissue import tissue_force
+from graspsim.tissues.exponential import tissue_force
 
 CALLBACKS = ("native", "python")
 

@@ -1,6 +1,6 @@
 """MuJoCo without Python in the inner loop: a compiled tissue-force callback and a compiled step.
 
-* :func:`native_passive_callback` is the tissue force of :mod:`graspsim.tissue`
+* :func:`native_passive_callback` is the tissue force of :mod:`graspsim.tissues.exponential`
   compiled by numba as a C function ``void(const mjModel*, mjData*)``; MuJoCo
   calls it at every RK4 stage like the Python callback, without the GIL.
 * :func:`mujoco_sample_step` calls ``mj_step`` of the MuJoCo library by its
@@ -26,7 +26,7 @@ from numba import carray, cfunc, types
 from numba.extending import intrinsic, register_jitable
 
 from graspsim.errors import GraspsimError
-from graspsim.tissue import tissue_force
+from graspsim.tissues.exponential import tissue_force
 
 TAG = 7324.081924454064
 """userdata[0] of a graspsim jaw on the exponential tissue: userdata = (TAG, alpha, beta)."""

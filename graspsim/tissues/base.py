@@ -19,7 +19,7 @@ A tissue model is one module under :mod:`graspsim.tissues` that defines
 two functions are scalar ``register_jitable`` functions written with ``np.exp``,
 ``abs`` and ``**`` only, so the one source serves numpy (floats and arrays), numba
 (compiled into the loop) and CasADi (evaluated on ``SX`` symbols), as
-:mod:`graspsim.tissue` does for the paper's law.
+:mod:`graspsim.tissues.exponential` does for the paper's law.
 
 The plant state is ``x = (p, v, z_1, ..., z_n)``; the jaw obeys Eq. 1 with the
 tissue force in place of the exponential:
@@ -44,8 +44,9 @@ from graspsim.errors import ConfigError
 def jaw_acceleration(v, u, force, mass, damping):
     """v' in [m/s^2] of the jaw (Eq. 1-3) under actuator force ``u`` and tissue force ``force`` [N].
 
-    The same arithmetic as :func:`graspsim.tissue.acceleration` (times 1/m), so that the
-    exponential model reproduces the paper's plant bit for bit.
+    Times 1/m rather than divided by m: the reciprocal is hoisted out of compiled loops (as MuJoCo
+    does with its inverse mass diagonal). The paper's plant is this under its law
+    (:func:`graspsim.tissues.exponential.acceleration`), so every model's plant shares the jaw's row.
     """
     return (u - damping * v - force) * (1.0 / mass)
 

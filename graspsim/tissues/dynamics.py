@@ -20,7 +20,7 @@ passed apart from the tissue record (``graspsim.params.TissueParams`` holds them
 
 The RK4 step is written once, :func:`scalar_rk4`, for every state size; the paper's plant
 (:func:`graspsim.integrator.rk4_step`) is its exponential 2-state form. On the ``exponential``
-model all three reproduce :func:`graspsim.tissue.dynamics` and the textbook RK4 of Eq. 3 bit
+model all three reproduce :func:`graspsim.tissues.exponential.dynamics` and the textbook RK4 of Eq. 3 bit
 for bit (``tests/test_tissues.py``).
 """
 

@@ -8,7 +8,7 @@ Defaults: the paper's law linearised at p = 0. The slope of Eq. 1 there is
 k = alpha beta = 25 N x 15 1/m = 375 N/m (Sec. V, liver); the jaw already carries
 the paper's tissue viscosity d = 0.5 kg/s (Eq. 1), so the extra damper defaults to
 c = 0 and the default plant is exactly the linearisation of the paper's plant about
-the rest state (graspsim.tissue.linearization at p0 = 0). Give c > 0 for a
+the rest state (graspsim.tissues.exponential.linearization at p0 = 0). Give c > 0 for a
 viscoelastic solid.
 
 Off the tissue (p < 0) the law is continued linearly (a bilateral spring), as the

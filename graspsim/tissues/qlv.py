@@ -46,8 +46,8 @@ import numpy as np
 from numba.extending import register_jitable
 
 from graspsim.errors import ConfigError
-from graspsim.tissue import tissue_force, tissue_stiffness
 from graspsim.tissues.base import TissueModel, TissueRecord, check_number, check_series, set_field
+from graspsim.tissues.exponential import tissue_force, tissue_stiffness
 
 NAME = "qlv"
 

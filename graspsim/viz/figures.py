@@ -37,7 +37,7 @@ def _color(name: str, i: int) -> str:
 
 def figure_tissue_reference(scenario, path: str | Path) -> None:
     """Fig. 2: tissue force F(p) = alpha (exp(beta p) - 1) (Eq. 1) and the reference x_r(t), u_r(t)."""
-    from graspsim.tissue import tissue_force
+    from graspsim.tissues.exponential import tissue_force
 
     tissue = scenario.tissue
     ref = scenario.reference
