@@ -155,6 +155,18 @@ def test_one_step_from_the_shifted_plan_is_near_the_optimum(setup):
     assert e2 < 1e-4 and e2 < 0.1 * e1
 
 
+def test_cpu_timing_is_asked_for_and_changes_no_number(setup):
+    """The thread's CPU time of a step is read only with ``cpu_timing`` (a system call per phase):
+    the step is then the same to the last bit, and its CPU time is positive."""
+    pr, ref, x0, start, _ = setup
+    plain = RTISolver(pr).solve(x0, ref, t0=0.31, start=start)
+    timed = RTISolver(pr, cpu_timing=True).solve(x0, ref, t0=0.31, start=start)
+    assert "cpu_time" not in plain.stats
+    assert timed.stats["cpu_time"] > 0.0
+    np.testing.assert_array_equal(timed.raw["x"], plain.raw["x"])
+    assert timed.objective == plain.objective
+
+
 def test_exact_hessian_converges_quadratically(setup):
     """With the Lagrangian's Hessian each step is Newton's: the error squares (up to a constant).
 

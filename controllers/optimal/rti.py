@@ -119,20 +119,24 @@ class RTISolver:
         residual_check: after the step, evaluate the NLP's constraints there
             (``stats["residual_max"]``, scaled; a diagnostic outside the timed phases, off by
             default: at 1-ms re-plans it costs a tenth of the step).
+        cpu_timing: also measure the thread's CPU time of both phases (``stats["cpu_time"]``),
+            outside their wall-time windows. Off by default: reading a thread's CPU clock is a
+            system call, which on a virtual machine can cost more than the step itself.
 
     :meth:`solve` has the signature of :meth:`CollocationProblem.solve` (``start`` is then
     required: the point to linearise at) and returns the same record; ``stats`` carries the
     ``prepare_time`` and ``feedback_time`` [s] of the two phases, their sum ``wall_time``,
     the QP solver used (``qp``: ``"riccati"``, ``"hpipm"`` or ``"hpipm_full"``), its
     iterations (1 for the Riccati recursion), the time of the solver call alone
-    (``qp_time`` [s]: HPIPM's, or the Riccati forward pass and recovery) and the thread's CPU
-    time of both phases (``cpu_time`` [s]: the step without the time other processes took the
-    core away, which a loaded machine adds to the wall times).
+    (``qp_time`` [s]: HPIPM's, or the Riccati forward pass and recovery) and, with
+    ``cpu_timing``, the thread's CPU time of both phases (``cpu_time`` [s]: the step without the
+    time other processes took the core away, which a loaded machine adds to the wall times).
     """
 
     def __init__(self, problem: CollocationProblem, *, hessian: str = "gauss_newton",
                  qp_solver: str = "riccati", condense: bool = True, qp_max_iter: int = 50,
-                 fallback: bool = False, residual_check: bool = False, hpipm_mode: str | None = None) -> None:
+                 fallback: bool = False, residual_check: bool = False, hpipm_mode: str | None = None,
+                 cpu_timing: bool = False) -> None:
         require_choice("hessian", hessian, HESSIANS)
         require_choice("qp_solver", qp_solver, QP_SOLVERS)
         if not isinstance(condense, bool):
@@ -148,6 +152,7 @@ class RTISolver:
         self.problem, self.hessian, self.qp_solver, self.condense = problem, hessian, qp_solver, condense
         self.fallback = bool(fallback)
         self.residual_check = bool(residual_check)
+        self.cpu_timing = bool(cpu_timing)
         self.qp_max_iter = int(qp_max_iter)
         nlp = problem.nlp
         w, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
@@ -220,13 +225,14 @@ class RTISolver:
         lbx, ubx = np.asarray(args["lbx"], float), np.asarray(args["ubx"], float)
         bounded = bool(np.isfinite(lbx).any() or np.isfinite(ubx).any())
         ts = self._state()
-        t0, c0 = _time.perf_counter(), _time.thread_time()
+        c0 = _time.thread_time() if self.cpu_timing else 0.0
+        t0 = _time.perf_counter()
         mode = self._mode(bounded, lbx, ubx, args)
         st = {"w": w, "p": p, "lam_g": lam_g, "lbg": args["lbg"], "ubg": args["ubg"], "ref": ref_samples,
               "lbx": lbx, "ubx": ubx, "bounded": bounded}
         mode = self._linearise(ts, mode, st)
         wall = _time.perf_counter() - t0
-        st["mode"], st["cpu"] = mode, _time.thread_time() - c0
+        st["mode"], st["cpu"] = mode, (_time.thread_time() - c0 if self.cpu_timing else 0.0)
         ts.prepared = st
         return wall
 
@@ -291,7 +297,8 @@ class RTISolver:
         w, p = st["w"], st["p"]
         p[pr.initial_state_parameters] = np.asarray(x0, float)
         mode = st["mode"]
-        c0, cpu0 = _time.perf_counter(), _time.thread_time()
+        cpu0 = _time.thread_time() if self.cpu_timing else 0.0
+        c0 = _time.perf_counter()
         if not self.split_exact:  # the linearisation depends on x0: redo it at the true x0
             mode = self._linearise(ts, mode, st)
         qp_iterations, status = 1, "Solve_Succeeded"
@@ -351,11 +358,13 @@ class RTISolver:
             status = _HPIPM_STATUS.get(qst.get("return_status"), f"hpipm status {qst.get('return_status')}")
             qp_iterations = int(qst.get("iter_count", -1))
         w_new = w + dw
-        feedback, cpu = _time.perf_counter() - c0, _time.thread_time() - cpu0 + st["cpu"]
+        feedback = _time.perf_counter() - c0
         stats = {"status": status, "success": status == "Solve_Succeeded",
                  "iterations": 1, "qp_iterations": qp_iterations, "qp": mode, "qp_time": qp_time,
                  "wall_time": prepare_time + feedback, "prepare_time": prepare_time,
-                 "feedback_time": feedback, "cpu_time": cpu}
+                 "feedback_time": feedback}
+        if self.cpu_timing:
+            stats["cpu_time"] = _time.thread_time() - cpu0 + st["cpu"]
         if not stats["success"]:
             raise SolverError(f"rti/{mode}", status, f"after {qp_iterations} QP iterations")
         ob = ts.objective

@@ -126,8 +126,10 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     whole step (``median``, ``p99``), its preparation (linearisation, condensing, the Riccati
     backward pass) and its feedback phase alone (the QP once x0 is known; the preparation can
     run before the sample arrives), and within the feedback the QP solver's call alone
-    (``qp_call``: the Riccati forward pass and recovery, or HPIPM with a bound); ``cpu_*`` the
-    step's thread CPU time (what is left of the wall time when other processes share the cores). ``cost_rel_diff`` and
+    (``qp_call``: the Riccati forward pass and recovery, or HPIPM with a bound). The controller
+    reads no CPU clock in the run (a system call per phase); the step's thread CPU time (what is
+    left of the wall time when other processes share the cores) is ``rti_qp_variants``'
+    ``cpu_*`` of the same QP variant. ``cost_rel_diff`` and
     ``plan_max_abs_diff_N`` compare every ``check_every``-th step with the converged solve of
     the very same problem (fatrop from the reference guess, :meth:`MPC.resolve`): what one
     iteration leaves. ``mpc_1ms_run_wall_s`` is the wall time of the closed-loop run
@@ -148,7 +150,6 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     prep = np.array([c.solves[i]["prepare_time"] for i in steps]) * 1e3
     qpit = np.array([c.solves[i]["qp_iterations"] for i in steps])
     qpt = np.array([c.solves[i].get("qp_time", np.nan) for i in steps]) * 1e3
-    cpu = np.array([c.solves[i].get("cpu_time", np.nan) for i in steps]) * 1e3
     rel, du = [], []
     for i in _checked(c, steps, check_every):
         ref = c.resolve(i, solver="fatrop")
@@ -167,7 +168,6 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
             "feedback_median": stat(fb, np.median), "feedback_p99": stat(fb, lambda a: np.percentile(a, 99)),
             "prepare_median": stat(prep, np.median), "prepare_p99": stat(prep, lambda a: np.percentile(a, 99)),
             "qp_call_median": stat(qpt, np.median), "qp_call_p99": stat(qpt, lambda a: np.percentile(a, 99)),
-            "cpu_median": stat(cpu, np.median), "cpu_p99": stat(cpu, lambda a: np.percentile(a, 99)),
             "qp_iterations_median": stat(qpit, np.median),
             "cost_rel_diff": float(np.max(rel)) if rel else float("nan"),
             "plan_max_abs_diff_N": float(np.max(du)) if du else float("nan"),
@@ -214,7 +214,7 @@ def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200) -> dict[str, 
     out, ref_J = {}, None
     for name, kw in variants.items():
         t_build = time.perf_counter()
-        solver = RTISolver(pr, **kw)
+        solver = RTISolver(pr, cpu_timing=True, **kw)
         build = time.perf_counter() - t_build
         walls, cpus, preps, qps, its, Js = [], [], [], [], [], []
         for a, st in zip(args[1:], starts):
