@@ -7,6 +7,15 @@ Every function here is plain Python on floats and 1-D float64 arrays, marked
 ``params`` is the packed array of the law's typed record (:mod:`graspsim.controllers.core.lawparams`),
 read by the record's field offsets (``params[PID_AT.kp]``): :data:`LAWS` names each kind's
 record, and :class:`graspsim.controllers.core.base.CompiledLaw` refuses any other.
+
+What is inlined into the compiled loop: ``evaluate`` and the three light laws (table, PID, FLDB), whose
+few operations per sample would otherwise pay a call. The laws that run an estimator (an EKF, the
+joint EKF, the grid RLS) are compiled once per process as functions and called: numba types an
+``inline="always"`` callee again at every call site, so inlining them (and the tissue models under
+them) into every plant's loop cost about 160 s of compilation per plant on a cold cache, against
+about 90 s for the first plant and 5 s (MuJoCo) to 80 s (an n-state tissue plant) for each other one now, with the same
+numbers (the calls change no floating-point operation) and no measurable loss per sample beside
+the estimator's own work.
 """
 
 from __future__ import annotations
@@ -101,7 +110,7 @@ def fldb_law(params, state, row, y1, y2):
     return inverse_dynamics(y1, y2, v, m, d, alpha, beta)
 
 
-@register_jitable(inline="always")
+@register_jitable
 def table_ekf_law(params, state, row, y1, y2):
     """The planned force, with the EKF corrected by y1 and predicted under that force.
 
@@ -114,7 +123,7 @@ def table_ekf_law(params, state, row, y1, y2):
     return u
 
 
-@register_jitable(inline="always")
+@register_jitable
 def fldb_adaptive_law(params, state, row, y1, y2):
     """Eq. 8 by certainty equivalence: the estimator corrected by y, the law on its (alpha, beta, d).
 
@@ -177,7 +186,7 @@ def table_ekf_tissue_law(params, state, row, y1, y2):
     return u
 
 
-@register_jitable(inline="always")
+@register_jitable
 def table_ident_law(params, state, row, y1, y2):
     """The planned force, with the online estimator (the joint EKF) corrected by y and predicted under it.
 
