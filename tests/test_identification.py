@@ -15,6 +15,8 @@ import pytest
 
 from graspsim.cli import main
 from graspsim.controllers import make
+from graspsim.controllers.estimation.common import noise_levels
+from graspsim.controllers.estimation.grid_rls import POINT, STATE, rls_correct, rls_predict
 from graspsim.controllers.estimation.identification import (
     JointEKFSettings,
     RLSSettings,
@@ -307,6 +309,8 @@ def test_bad_input_exits_2_with_one_line(argv, field, capsys, monkeypatch):
 def test_settings_refuse_bad_values_directly():
     with pytest.raises(ConfigError, match="forgetting factor in"):
         RLSSettings(forgetting=-0.1)
+    with pytest.raises(ConfigError, match="rls.regressor_correction: got 'yes'; allowed: true or false"):
+        RLSSettings(regressor_correction="yes")
     with pytest.raises(ConfigError, match="positive-definite"):
         JointEKFSettings(estimate_damping=True, initial_covariance=(1, 0, 0, 0, 1, 0, 0, 0, 0))
     with pytest.raises(ConfigError, match="allowed: one of measurement, ekf, joint_ekf, rls"):
@@ -428,3 +432,41 @@ def test_final_error_is_the_mean_and_spread_of_the_relative_errors():
     assert fe["alpha"]["standard_error"] == pytest.approx(0.1 / math.sqrt(3), rel=1e-12)
     assert fe["alpha"]["max_abs"] == pytest.approx(0.1, rel=1e-12)
     assert fe["beta"] == {"bias": 0.0, "sd": 0.0, "standard_error": 0.0, "max_abs": 0.0}
+
+
+@pytest.mark.parametrize("correct", [True, False])
+def test_rls_regressor_has_the_noise_free_mean_when_corrected(correct):
+    """The grid RLS's regressor at a fixed position p0 under Gaussian position noise of the scenario's std.
+
+    Its filter H has unit DC gain, so the filtered regressor's time average is the mean of its input:
+    the lognormal mean E[e^{beta_j (p0 + n)}] - 1 = e^{beta_j p0 + beta_j^2 sigma_p^2 / 2} - 1 raw,
+    e^{beta_j p0} - 1 with the correction (an independent truth: the moment generating function
+    of the Gaussian). At 5 % noise the raw bias is 0.3 % of the regressor at the hold's force, 9 of
+    the test's standard errors. The time average of H's output is the input's over the same window
+    but for H's memory at the window's two ends (a 0.15-s time constant against 5 s), so its
+    standard error is the white input's, its std over the square root of the samples; the
+    tolerance is 4 of them, doubled for those ends.
+    """
+    sc = Scenario(tissue=MODEL, model=MODEL).with_noise(0.0, 5.0, seed=0)
+    settings = RLSSettings(grid_points=3, beta_grid=(0.5, 2.0), regressor_correction=correct)
+    ep, s = estimator_arrays("rls", sc, rls=settings)
+    _, sigma_p, _ = noise_levels(sc)
+    p0 = math.log1p(1.0) / MODEL.beta  # e^{beta p0} = 2: the model's hold at its force alpha
+    rng = np.random.default_rng(7)
+    n, skip = 60_000, 10_000  # 6 s at 0.1 ms; the first second is H's transient from rest
+    ys = p0 + sigma_p * rng.standard_normal(n)
+    blocks = [STATE.grid + POINT.size * j + POINT.h_phi for j in range(3)]
+    acc = np.zeros(3)
+    for k in range(n):
+        rls_correct(ep, s, ys[k], float("nan"))
+        rls_predict(ep, s, 0.0)
+        if k >= skip:
+            acc += s[blocks]
+    mean = acc / (n - skip)
+    for j, bj in enumerate(MODEL.beta * np.array([0.5, 1.0, 2.0])):
+        want = math.expm1(bj * p0 + (0.0 if correct else 0.5 * bj * bj * sigma_p**2))
+        se = 2.0 * math.exp(bj * p0) * bj * sigma_p / math.sqrt(n - skip)
+        assert abs(mean[j] - want) <= 4 * se, (bj, mean[j], want, se)
+    if correct:  # and the raw expectation is excluded at the stiffest grid point
+        bj = 2.0 * MODEL.beta
+        assert abs(mean[2] - math.expm1(bj * p0 + 0.5 * bj * bj * sigma_p**2)) > 4 * se

@@ -33,6 +33,9 @@ Why this form and not a Taylor series of e^{beta p} (linear in alpha beta^k / k!
 must be truncated where beta p reaches 1.1 (the peak force), and the least-squares fit then
 folds the missing terms into the kept ones, a bias in beta of several per cent that no amount
 of data removes; the grid is exact at its points and its resolution is a setting.
+Bias compensation (``regressor_correction``): the measured position y = p + n sits inside the
+exponential, and for Gaussian n of std sigma_p, E[e^{beta y}] = e^{beta p} e^{beta^2 sigma_p^2 / 2}; the
+regressor is built from e^{beta_j y - beta_j^2 sigma_p^2 / 2} - 1, whose mean is the noise-free one.
 Excitation gates: V_j learns only while the filtered speed |s H[p]| is above the noise
 (``excitation_threshold``), because holding still the measured motion is the loop's reaction to
 its own measurement noise, which biases the profile (errors in variables); alpha_j, d_j learn
@@ -105,6 +108,8 @@ class RLSParams(EstimatorHead):
     """The excitation gate's filtered speed [m/s]."""
     c_phi: float
     """The regressor gate [m]: phi_j learns above c_phi beta_j."""
+    position_var: float
+    """sigma_p^2 [m^2] of the measured position inside the regressor's exponential (0: no correction)."""
     ln_beta_grid: np.ndarray
     """ln beta_j of the grid (G), log-spaced."""
 
@@ -270,7 +275,9 @@ def rls_predict(ep, s, u):
     G = int(ep[AT.grid_points])
     for j in range(G):
         bj = np.exp(ep[AT.ln_beta_grid + j])
-        _filt3(ep, s, STATE.grid + POINT.size * j, np.exp(bj * p) - 1.0)
+        # E[e^{b (p + n)}] = e^{b p} e^{b^2 sigma_p^2 / 2} for Gaussian n: the correction makes the
+        # regressor's mean the noise-free e^{b p} - 1 (exactly 0 when position_var is 0)
+        _filt3(ep, s, STATE.grid + POINT.size * j, np.exp(bj * p - 0.5 * bj * bj * ep[AT.position_var]) - 1.0)
     s[STATE.samples] += 1.0
 
 
@@ -291,6 +298,11 @@ class RLSSettings:
     """Points of the (log-spaced) beta grid."""
     estimate_damping: bool = False
     """Also regress d; otherwise d is the model's."""
+    regressor_correction: bool = True
+    """Correct the regressor for the position noise inside its exponential: with y = p + n and n
+    Gaussian of std sigma_p (the scenario's, as the filter assumes), E[e^{beta y}] = e^{beta p}
+    e^{beta^2 sigma_p^2 / 2}, so e^{beta_j y - beta_j^2 sigma_p^2 / 2} - 1 has the noise-free mean
+    (bias compensation of the errors in variables); false: the raw e^{beta_j y} - 1."""
     equation_error_std: float | None = None
     """sigma_e of the filtered equation in [N]; None: derived from the noise levels through H."""
     min_equation_error_std: float = 0.01
@@ -328,6 +340,8 @@ class RLSSettings:
             raise ConfigError("rls.grid_points", self.grid_points, "allowed: an integer in [3, 401]")
         if not isinstance(self.estimate_damping, bool):
             raise ConfigError("rls.estimate_damping", self.estimate_damping, "allowed: true or false")
+        if not isinstance(self.regressor_correction, bool):
+            raise ConfigError("rls.regressor_correction", self.regressor_correction, "allowed: true or false")
         if self.equation_error_std is not None:
             require_positive("rls.equation_error_std", self.equation_error_std)
         require_positive("rls.min_equation_error_std", self.min_equation_error_std)
@@ -446,6 +460,7 @@ def rls_params(scenario, settings: RLSSettings = RLSSettings()) -> tuple[np.ndar
                    paa_min=(st.min_relative_std * a) ** 2, pdd_min=(st.min_relative_std * d) ** 2, **phi,
                    gamma_0=Gamma[0], gamma_1=Gamma[1], gamma_2=Gamma[2], bandwidth=st.filter_bandwidth,
                    v_min=excitation_speed(scenario, st), c_phi=regressor_floor(scenario, st),
+                   position_var=noise_levels(scenario)[1] ** 2 if st.regressor_correction else 0.0,
                    ln_beta_grid=grid).pack()
     s = np.zeros(STATE.grid + POINT.size * G)
     s[STATE.alpha:STATE.damping + 1] = (a, b, d)
