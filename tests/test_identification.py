@@ -470,3 +470,33 @@ def test_rls_regressor_has_the_noise_free_mean_when_corrected(correct):
     if correct:  # and the raw expectation is excluded at the stiffest grid point
         bj = 2.0 * MODEL.beta
         assert abs(mean[2] - math.expm1(bj * p0 + 0.5 * bj * bj * sigma_p**2)) > 4 * se
+
+
+def test_prior_draws_have_the_joint_ekfs_prior_covariance():
+    """The NEES study's beliefs: ln(model / truth) over 2000 seeds is N(0, P0) of the joint EKF.
+
+    A correlated P0 given explicitly; the sample covariance's entries within 4 standard errors
+    (for a Gaussian, var(s_ij) = (P_ij^2 + P_ii P_jj) / N), the mean within 4 of its own.
+    The same seed gives the same belief, and the noise streams are not touched.
+    """
+    from graspsim.experiments.identify import prior_draw
+
+    P0 = np.array([[0.49, -0.3], [-0.3, 0.36]])
+    settings = JointEKFSettings(initial_covariance=tuple(P0.ravel()))
+    sc = Scenario(tissue=TRUTH).with_noise(5.0, 5.0, seed=0)
+    n = 2000
+    e = np.array([[math.log(b.belief.alpha / TRUTH.alpha), math.log(b.belief.beta / TRUTH.beta)]
+                  for b in (prior_draw(sc, settings, seed) for seed in range(n))])
+    C = np.cov(e.T)
+    se = np.sqrt((P0**2 + np.outer(np.diag(P0), np.diag(P0))) / n)
+    assert np.all(np.abs(C - P0) <= 4 * se), (C, P0)
+    assert np.all(np.abs(e.mean(axis=0)) <= 4 * np.sqrt(np.diag(P0) / n))
+    again = prior_draw(sc, settings, 5)
+    assert (again.belief.alpha, again.belief.beta) == (math.exp(e[5, 0]) * TRUTH.alpha, math.exp(e[5, 1]) * TRUTH.beta)
+    assert again.tissue == sc.tissue and again.seed == sc.seed
+
+
+def test_prior_draws_refuse_the_rls(capsys):
+    assert main(["identify", "--prior-draws", "--set", "estimator=rls", "--seeds", "1", "--noise", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--prior-draws" in err[0] and "allowed: only with the joint EKF" in err[0], err

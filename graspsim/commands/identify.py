@@ -34,6 +34,9 @@ def add_parser(sub):
     p.add_argument("--seed", type=natural, default=0, help="the first seed: SEED..SEED+SEEDS-1 (default 0)")
     p.add_argument("--tolerance", type=float, default=0.05, help="relative tolerance of 'converged' (default 0.05)")
     p.add_argument("--backend", default="ode", help="ode | mujoco (default ode)")
+    p.add_argument("--prior-draws", action="store_true",
+                   help="draw each seed's believed alpha, beta from the joint EKF's prior about the truth, "
+                        "so that its initial error is what it assumes (the setting of a NEES test)")
     p.add_argument("--out", type=Path, default=Path("out/identify"), help="output folder (default out/identify)")
     add_max_runs_option(p)
     add_scenario_options(p)
@@ -59,12 +62,14 @@ def main(args) -> int:
     spec = parse_spec("fldb-adaptive", base=controller_tables(args), extra=set_options(args), field="--set")
     check_controllers([spec], "--set", scenario)
     ctrl = spec.make()
+    if args.prior_draws and ctrl.estimator != "joint_ekf":
+        raise ConfigError("--prior-draws", ctrl.estimator, "allowed: only with the joint EKF (estimator=joint_ekf)")
     print_plan("identify", n_runs, 0, n_runs * run_seconds(spec, scenario, args.backend), 1)
     opts = {k: v for k, v in spec.options if not k.startswith("probe.")}
     result = identify.study(scenario, estimator=ctrl.estimator, noise_levels=args.noise,
                             seeds=range(args.seed, args.seed + args.seeds), probe=ctrl.probe,
                             tolerance=args.tolerance, options={k: v for k, v in opts.items() if k != "estimator"},
-                            backend=args.backend)
+                            backend=args.backend, prior_draws=args.prior_draws)
     lines = identify.summary_lines(result)
     with atomic_dir(args.out) as tmp:
         identify.figure(result, tmp / "identify.png")

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ import numpy as np
 from graspsim.controllers import make
 from graspsim.controllers.estimation.identification import KIND_EKF, log_covariances, replay
 from graspsim.controllers.estimation.probe import ProbeSettings
+from graspsim.errors import ConfigError
 from graspsim.experiments.stats import anees_band, nees
 from graspsim.presets import Scenario
 from graspsim.runner import run
@@ -121,22 +122,55 @@ def final_error(runs: Sequence[dict[str, Any]], truth: Sequence[float]) -> dict[
     return out
 
 
+PRIOR_STREAM = 20261223
+"""The second word of a prior draw's seed sequence, ``(seed, PRIOR_STREAM)``: never the noise streams'."""
+
+
+def prior_log_covariance(settings) -> np.ndarray:
+    """The joint EKF's prior covariance of (ln alpha, ln beta) (2 x 2) from its settings."""
+    if settings.initial_covariance is not None:
+        n = 3 if settings.estimate_damping else 2
+        return np.asarray(settings.initial_covariance, dtype=float).reshape(n, n)[:2, :2]
+    return np.diag(np.square(np.asarray(settings.initial_std[2:4], dtype=float)))
+
+
+def prior_draw(scenario: Scenario, settings, seed: int) -> Scenario:
+    """``scenario`` with its belief's (alpha, beta) drawn from the joint EKF's prior about the truth.
+
+    ln alpha_model = ln alpha + e_a, ln beta_model = ln beta + e_b, (e_a, e_b) ~ N(0, P0): so the
+    filter's initial error is distributed as it assumes, which a consistency (NEES) test requires
+    (started at the truth, the error along what the data cannot tell is 0 while P0 says 0.7,
+    and the NEES falls below its dimension for that alone).
+    """
+    rng = np.random.default_rng([seed, PRIOR_STREAM])
+    e = rng.multivariate_normal(np.zeros(2), prior_log_covariance(settings))
+    truth = scenario.tissue
+    model = replace(scenario.belief, alpha=truth.alpha * math.exp(e[0]), beta=truth.beta * math.exp(e[1]))
+    return replace(scenario, model=model)
+
+
 def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Sequence[float] = (0.0, 1.0, 5.0),
           seeds: Sequence[int] = (0, 1, 2), probe: ProbeSettings = ProbeSettings(), tolerance: float = 0.05,
-          options: dict[str, Any] | None = None, backend: str = "ode") -> dict[str, Any]:
+          options: dict[str, Any] | None = None, backend: str = "ode", prior_draws: bool = False) -> dict[str, Any]:
     """Every run of the study: ``{"config", "levels": [{noise, runs, median_convergence_s, ...}], "series"}``.
 
-    ``series`` holds the first seed's estimates per noise level, for :func:`figure`.
+    ``series`` holds the first seed's estimates per noise level, for :func:`figure`. With
+    ``prior_draws`` (the joint EKF only) each seed's belief is :func:`prior_draw`'s.
     """
+    if prior_draws and estimator != "joint_ekf":
+        raise ConfigError("--prior-draws", estimator, "allowed: only with the joint EKF (estimator=joint_ekf)")
     opts = dict(options or {})
     opts["estimator"] = estimator
     probed = probe.signal != "none" and probe.amplitude > 0
+    prior_settings = make("fldb-adaptive", **opts).ekf if prior_draws else None
     levels = []
     series = {}
     for lvl in noise_levels:
         runs = []
         for i, seed in enumerate(seeds):
             sc = scenario.with_noise(lvl, lvl, seed=seed)
+            if prior_draws:
+                sc = prior_draw(sc, prior_settings, seed)
             rec = one_run(sc, {**opts, "probe": probe}, tolerance=tolerance, backend=backend, keep=i == 0)
             if probed:
                 base = one_run(sc, opts, tolerance=tolerance, backend=backend)
@@ -165,7 +199,7 @@ def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Seq
     config = {"scenario": scenario.as_dict(), "estimator": estimator,
               "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
               "probe": asdict(probe), "noise_levels": list(noise_levels), "seeds": list(seeds),
-              "tolerance": tolerance, "backend": backend}
+              "tolerance": tolerance, "backend": backend, "prior_draws": prior_draws}
     return {"config": config, "levels": levels, "series": series}
 
 
@@ -255,4 +289,5 @@ def jsonable(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k != "series"}
 
 
-__all__ = ["convergence_time", "figure", "final_error", "jsonable", "nees_summary", "one_run", "study", "summary_lines"]
+__all__ = ["convergence_time", "figure", "final_error", "jsonable", "nees_summary", "one_run", "prior_draw",
+           "prior_log_covariance", "study", "summary_lines"]
