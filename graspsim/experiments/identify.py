@@ -172,6 +172,8 @@ def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Seq
             if prior_draws:
                 sc = prior_draw(sc, prior_settings, seed)
             rec = one_run(sc, {**opts, "probe": probe}, tolerance=tolerance, backend=backend, keep=i == 0)
+            if prior_draws:
+                rec["model"] = {"alpha": sc.belief.alpha, "beta": sc.belief.beta}
             if probed:
                 base = one_run(sc, opts, tolerance=tolerance, backend=backend)
                 rec["J_without_probe"] = base["J"]
@@ -255,7 +257,9 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
     """A short table: per noise level, convergence times, 2-sigma coverage, J and the probe's cost."""
     cfg = result["config"]
     lines = [f"fldb-adaptive with the {cfg['estimator']} estimator; within {cfg['tolerance']:.0%} of the truth "
-             f"(alpha {cfg['scenario']['tissue']['alpha']:g}, beta {cfg['scenario']['tissue']['beta']:g}) from:",
+             f"(alpha {cfg['scenario']['tissue']['alpha']:g}, beta {cfg['scenario']['tissue']['beta']:g})"
+             + ("; each seed's belief drawn from the joint EKF's prior" if cfg.get("prior_draws") else "")
+             + " from:",
              "noise %  seeds converged  t_conv median / max [s]   2σ coverage a/b   mean J      probe ΔJ"]
     for lvl in result["levels"]:
         cov = np.mean([[r["covered_2sigma"]["alpha"], r["covered_2sigma"]["beta"]] for r in lvl["runs"]], axis=0)
