@@ -441,11 +441,11 @@ def test_rls_regressor_has_the_noise_free_mean_when_corrected(correct):
     Its filter H has unit DC gain, so the filtered regressor's time average is the mean of its input:
     the lognormal mean E[e^{beta_j (p0 + n)}] - 1 = e^{beta_j p0 + beta_j^2 sigma_p^2 / 2} - 1 raw,
     e^{beta_j p0} - 1 with the correction (an independent truth: the moment generating function
-    of the Gaussian). At 5 % noise the raw bias is 0.3 % of the regressor at the hold's force, 9 of
-    the test's standard errors. The time average of H's output is the input's over the same window
-    but for H's memory at the window's two ends (a 0.15-s time constant against 5 s), so its
-    standard error is the white input's, its std over the square root of the samples; the
-    tolerance is 4 of them, doubled for those ends.
+    of the Gaussian). The time average of H's output is the input's over the same window but for
+    H's memory at the window's two ends (a 0.15-s time constant against 5 s), so its standard error
+    is about the white input's, its std over the square root of the samples; the test's standard
+    error is twice that, for those ends, and the tolerance 4 of them. At 5 % noise the raw bias at
+    the stiffest grid point (2 beta) is 6 of them, which the corrected case must exclude.
     """
     sc = Scenario(tissue=MODEL, model=MODEL).with_noise(0.0, 5.0, seed=0)
     settings = RLSSettings(grid_points=3, beta_grid=(0.5, 2.0), regressor_correction=correct)
@@ -485,14 +485,14 @@ def test_prior_draws_have_the_joint_ekfs_prior_covariance():
     settings = JointEKFSettings(initial_covariance=tuple(P0.ravel()))
     sc = Scenario(tissue=TRUTH).with_noise(5.0, 5.0, seed=0)
     n = 2000
-    e = np.array([[math.log(b.belief.alpha / TRUTH.alpha), math.log(b.belief.beta / TRUTH.beta)]
-                  for b in (prior_draw(sc, settings, seed) for seed in range(n))])
+    drawn = [prior_draw(sc, settings, seed) for seed in range(n)]
+    e = np.array([[math.log(b.belief.alpha / TRUTH.alpha), math.log(b.belief.beta / TRUTH.beta)] for b in drawn])
     C = np.cov(e.T)
     se = np.sqrt((P0**2 + np.outer(np.diag(P0), np.diag(P0))) / n)
     assert np.all(np.abs(C - P0) <= 4 * se), (C, P0)
     assert np.all(np.abs(e.mean(axis=0)) <= 4 * np.sqrt(np.diag(P0) / n))
     again = prior_draw(sc, settings, 5)
-    assert (again.belief.alpha, again.belief.beta) == (math.exp(e[5, 0]) * TRUTH.alpha, math.exp(e[5, 1]) * TRUTH.beta)
+    assert (again.belief.alpha, again.belief.beta) == (drawn[5].belief.alpha, drawn[5].belief.beta)
     assert again.tissue == sc.tissue and again.seed == sc.seed
 
 
