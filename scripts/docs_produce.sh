@@ -3,11 +3,11 @@
 # command that made it in command.txt beside it. Then `python scripts/docs_results.py` renders
 # them into docs/results/generated/ and the README's headline table.
 #
-#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [robustness] [bench]
+#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [robustness] [robust-tree] [bench]
 #   (default: reproduce crosscheck)
 #
-# benchmark, learning, robustness and bench are opt-in: they take long (the full benchmark about
-# 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h; learning trains three policies, about 12 min, then scores them in the benchmark's store,
+# benchmark, learning, robustness, robust-tree and bench are opt-in: they take long (the full benchmark about
+# 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min; learning trains three policies, about 12 min, then scores them in the benchmark's store,
 # so run it after benchmark), and bench's times mean something only on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -63,6 +63,15 @@ for target in "${targets[@]}"; do
       mkdir -p docs/results/robustness
       cp out/robustness/results.json docs/results/robustness/
       echo "${cmd[*]}" > docs/results/robustness/command.txt
+      ;;
+    robust-tree)
+      cmd=(graspsim mismatch --alpha-scale 0.33:3:9 --beta-scale 0.33:3:9 --input-noise 5 --output-noise 5
+           --seeds 10 --controllers "mpc-robust,mpc-robust@model=truth,mpc" --seeds-per-task 10
+           --max-runs 4000 --out out/robust-tree)
+      "${cmd[@]}"
+      mkdir -p docs/results/robust-tree
+      cp out/robust-tree/results.json docs/results/robust-tree/
+      echo "${cmd[*]}" > docs/results/robust-tree/command.txt
       ;;
     sb3)
       # needs stable-baselines3 and PyTorch (examples/sb3/train_sb3.py); the built-ins' runs are reused

@@ -133,3 +133,24 @@ def test_robustness_page_carries_every_ratio_and_names_the_failing_cells():
     assert "| 2 | **1.234** | 1.050 |" in page
     for r in ratios:
         assert f"{r['ratio']:.3f}" in page
+
+
+def test_robustness_page_lists_every_controllers_failed_runs_and_cpu_time():
+    """With ``cpu_per_run`` and ``not_ok`` in the file, the page has a row per controller: its runs
+    that did not end ok, counted by status, and its CPU seconds per run; a controller that only
+    failed still has its row."""
+    goal = {"cells": 1, "factor": 1.1, "failed_cells": [], "known": "mpc-robust@model=truth", "max_ratio": 1.0,
+            "median_ratio": 1.0, "nominal": "mpc", "ratios": [{"alpha_scale": 1.0, "beta_scale": 1.0, "ratio": 1.0}],
+            "twin": True, "within": 1, "worst_cell": [1.0, 1.0]}
+    bad = [{"controller": "mpc", "status": "diverged"}, {"controller": "mpc", "status": "diverged"},
+           {"controller": "mpc", "status": "solver_error"}, {"controller": "pid", "status": "diverged"}]
+    results = {"scales": {"alpha_scale": [1.0], "beta_scale": [1.0]},
+               "noise": {"input_noise": 5.0, "output_noise": 5.0}, "seeds": [0], "sweep": {"n_runs": 4},
+               "learning_measured": {"mpc-robust": goal}, "not_ok": bad,
+               "cpu_per_run": {"mpc-robust": {"median": 1.234, "mean": 2.5, "max": 7.75, "runs": 1},
+                               "mpc": {"median": 0.25, "mean": 0.3, "max": 1.0, "runs": 3}}}
+    page = docs_results.robustness_page(results, "graspsim mismatch x", "r.json", about=docs_results.TREE_RATIO)
+    assert "| `mpc-robust` | none | 1.23 | 2.5 | 7.75 |" in page
+    assert "| `mpc` | 2 diverged, 1 solver error | 0.25 | 0.3 | 1 |" in page
+    assert "| `pid` | 1 diverged | – | – | – |" in page
+    assert docs_results.TREE_RATIO in page

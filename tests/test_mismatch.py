@@ -497,3 +497,14 @@ def test_tiny_mismatch_map_reports_the_learning_goal(tmp_path, capsys):
     assert g["within"] == sum(r["ratio"] <= 1.1 for r in g["ratios"])
     text = capsys.readouterr().out
     assert "fldb-adaptive over fldb@model=truth: within 10 % in" in text
+
+
+def test_cpu_per_run_summarises_each_controllers_runs():
+    """Median, mean and max over the runs that have a CPU time (a run that never started has none);
+    a controller without any is left out."""
+    rows = [{"controller": "a", "cpu_time_s": 1.0}, {"controller": "a", "cpu_time_s": 5.0},
+            {"controller": "a", "cpu_time_s": 3.0}, {"controller": "a", "cpu_time_s": None},
+            {"controller": "b", "cpu_time_s": 2.0}]
+    out = mismatch.cpu_per_run(rows, ["a", "b", "c"])
+    assert out == {"a": {"median": 3.0, "mean": 3.0, "max": 5.0, "runs": 3},
+                   "b": {"median": 2.0, "mean": 2.0, "max": 2.0, "runs": 1}}

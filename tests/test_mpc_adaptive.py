@@ -14,8 +14,9 @@ import pytest
 
 from graspsim.cli import main
 from graspsim.controllers import make
-from graspsim.controllers.mpc.robust import MAX_SCENARIOS, scenario_grid
+from graspsim.controllers.mpc.robust import MAX_SCENARIOS, scenario_grid, task_feasible_scenarios
 from graspsim.errors import ConfigError
+from graspsim.experiments.mismatch import cell_scenario
 from graspsim.params import TissueParams
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
@@ -195,6 +196,43 @@ def test_robust_tree_plans_the_whole_paper_grasp():
     r = run(c, sc)
     assert len(c.solves) == 20 and c.info()["tree_fallbacks"] == 0
     assert math.isfinite(r.cost.total) and r.cost.total > 0
+
+
+def test_task_feasible_scenarios_are_those_that_hold_the_reference_within_the_limit():
+    """On the liver at its own hold depth, e^(beta p) = 2 exactly (25 (2 - 1) = 25 N, half the 50-N
+    peak force), so scenario (a, b) holds with 25 a (2^b - 1) N by Eq. 5: (1, 2) needs 75 N and
+    (2, 2) 150 N, dropped; (2, 1) needs exactly the 50-N limit, kept (the 1e-9 tolerance is for the
+    grid's factors, exp(log 2) to an ulp); the belief stays first. On the 0.33 x tissue's hold
+    depth (0.28 m) every scenario needs more than the limit, the softest, (0.5, 0.5), 90 N: it is
+    kept alone."""
+    liver = TissueParams()
+    grid = scenario_grid()
+    keep, dropped = task_feasible_scenarios(grid, liver, math.log(2.0) / liver.beta, 50.0)
+    need = {g: 25.0 * g[0] * (2.0 ** g[1] - 1.0) for g in grid}
+    assert keep[0] == grid[0] and (round(keep[0][0], 12), round(keep[0][1], 12)) == (1.0, 1.0)
+    assert sorted(keep) == sorted(g for g in grid if need[g] <= 50.0 + 1e-6)
+    assert sorted((round(a, 9), round(b, 9)) for a, b in dropped) == [(1.0, 2.0), (2.0, 2.0)]
+    soft = Scenario(tissue=TissueParams(alpha=0.33 * 25.0, beta=0.33 * 15.0), model=liver)
+    keep, dropped = task_feasible_scenarios(grid, liver, soft.reference.hold_position, 50.0)
+    assert [(round(a, 9), round(b, 9)) for a, b in keep] == [(0.5, 0.5)] and len(dropped) == 8
+
+
+def test_robust_tree_on_soft_tissue_keeps_the_feasible_scenarios_and_converges():
+    """Tissue at 0.57 x the belief's alpha and beta (the soft side of the mismatch map): at its hold
+    depth the 3 x 3 grid's scenarios need 18..1700 N to hold the reference (Eq. 5); with all nine
+    the tree stalled and fell back to the nominal plan at every warm re-plan (and the grasp
+    diverged). Kept are the two within the 50-N limit, (1, 0.5) nearest the belief first: every
+    warm re-plan is then a converged Newton SQP and none falls back."""
+    sc = cell_scenario(Scenario(reference_spec=SHORT), 0.57, 0.57).with_noise(5.0, 5.0, seed=0)
+    c = make("mpc-robust", applied_horizon=0.5)
+    r = run(c, sc, fast=False)
+    info = c.info()
+    assert [(round(a, 9), round(b, 9)) for a, b in info["scenarios"]] == [(1.0, 0.5), (0.5, 0.5)]
+    assert len(info["scenarios_dropped"]) == 7
+    assert info["tree_fallbacks"] == 0 and info["sqp_solves"] == len(c.solves) - 1 == 3
+    assert math.isfinite(r.cost.total)
+    with pytest.raises(ConfigError, match="task_feasible"):
+        make("mpc-robust", task_feasible="yes")
 
 
 def test_adaptive_windows_from_the_kinematic_tables_equal_the_sampled_reference():

@@ -283,12 +283,12 @@ def test_a_sweep_prints_its_plan_first(tmp_path):
 
 def test_plan_line_and_estimate():
     from graspsim.commands.sweeping import duration, plan_line
-    from graspsim.experiments.plan import estimated_seconds, run_seconds
+    from graspsim.experiments.plan import _CONTROLLER_FACTOR, estimated_seconds, run_seconds
 
     plan = SweepPlan(controllers=(ControllerSpec("pid"), ControllerSpec("mpc-robust")), scenario=Scenario(),
                      cells=((5.0, 5.0), (0.0, 0.0)), seeds=tuple(range(10)))
     pid, robust = (run_seconds(s, plan.scenario, "ode") for s in plan.controllers)
-    assert robust == pytest.approx(150 * pid, rel=1e-12)  # the cost model of task sizing
+    assert robust == pytest.approx(_CONTROLLER_FACTOR["mpc-robust"] * pid, rel=1e-12)  # the cost model of task sizing
     assert estimated_seconds([plan]) == pytest.approx(20 * (pid + robust), rel=1e-12)
     assert duration(30) == "under a minute" and duration(720) == "about 12 min" and duration(5400) == "about 1.5 h"
     assert plan_line("map", 40, 10, 720.0, 2) == \

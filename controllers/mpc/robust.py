@@ -39,12 +39,25 @@ it is left in the new horizon and the start is every scenario's feedforward. At 
 solve takes ~4 Newton steps, ~12 ms, against ~120 ms for IPOPT (``graspsim bench``); the two
 give the same plans (``tests/test_tree_sqp.py``).
 
+The scenarios the task rules out (``task_feasible``, on by default on the fixed grid). The task's
+reference is the truth's: the hold depth where the truth's force is half the peak force. Scenario s
+tracks it only with Eq. 5's force at that depth, and on soft tissue the grid's stiff scenarios need
+far more than the actuator can give: at 0.57x the belief's alpha and beta 18..1700 N, at 0.33x
+90 N..2e5 N, against the 50-N limit. In the mean cost such a scenario dominates (its rho (u - u_r)^2
+with u shared), the shared force is pulled towards its u_r, and the stacked NLP is scaled by it
+(stiffness up to 7e6 N/m, omega ~1800 rad/s against h = 10 ms): the Newton SQP gives up, IPOPT
+stalls for its 100 iterations (Inf in the stiff scenario's dynamics along the way), and the re-plan
+falls back to the nominal plan, ~10 s a re-plan. Seed 0 at 5 %/5 %, (0.57, 0.57): with the whole
+grid 7 of 19 warm re-plans fell back and J = 2.07 in 73 s; with only the two of the nine that the
+50-N limit allows, every warm re-plan is a converged SQP and J = 0.29 in 3.5 s, the
+tree's build included (the nominal ``mpc`` diverges there). A scenario whose hold force is above
+the limit is not a tissue this task can be set on, and a tree with the input limit on it would be
+infeasible; the grid keeps those at or below it (:func:`task_feasible_scenarios`; if none, the
+softest alone).
+
 The tree re-centred on what is learned (``adapt``, registered as ``mpc-robust-adaptive``; the idea
 of multi-stage MPC with online parameter estimation, dual/adaptive multi-stage NMPC). A grid fixed
-about the belief hedges against tissues the measurements have already ruled out: on tissue at
-0.57x the belief's alpha and beta, the grid's stiffest scenario (2 alpha, 2 beta) pushed to the
-soft tissue's hold depth feels ~7x the hold force, the shared force is a compromise with it, and
-the tree stalls (J = 1.85 at 5 %/5 %, seed 0, against the nominal ``mpc``'s 0.52). With ``adapt``
+about the belief also hedges against tissues the measurements have already ruled out. With ``adapt``
 the plan's x0 and the scenarios come from the joint EKF (:mod:`graspsim.controllers.estimation.joint_estimate`): at
 every re-plan scenario s is (alpha_hat, beta_hat) exp(o_s), o_s = V diag(h) c_s, with
 Sigma = V Lambda V^T the estimate's covariance of (ln alpha, ln beta), c_s the grid's log factors
@@ -85,6 +98,7 @@ from graspsim.controllers.mpc.nominal import MPC, _variant
 from graspsim.controllers.mpc.tree_sqp import TreeSQP
 from graspsim.controllers.optimal.transcription import TranscriptionOptions, _nlpsol, _status, problem
 from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
+from graspsim.tissues.exponential import steady_input
 
 MAX_SCENARIOS = 50
 TREE_SOLVERS = ("sqp", "ipopt")
@@ -93,6 +107,26 @@ _TREES: dict = {}
 _TREES_MAX = 2
 """A run builds two trees (warm and cold options) of S problems each; a sweep's cells have a tree
 each (rho of Eq. 25 follows the truth), so only the current cell's are worth keeping."""
+
+
+def task_feasible_scenarios(grid, belief, hold_position: float, limit: float) -> tuple[list, list]:
+    """The grid's scenarios on which the task can be done within the actuator limit, and the others.
+
+    Scenario s can hold the reference only with Eq. 5's force alpha_s (exp(beta_s p_hold) - 1) at
+    the reference's hold depth p_hold; above ``limit`` (the actuator's, the peak force) no admissible
+    force tracks the task there, so s is not a tissue the task can be set on. Kept: those within
+    ``limit`` (relative tolerance 1e-9, so that a scenario exactly at the limit, e.g. 2 alpha on the
+    belief's own hold at half the peak force, is kept whatever the rounding), in the grid's order,
+    the one nearest (1, 1) in log distance first. None within: the one of the smallest hold force
+    alone (``mpc`` on that model), every other dropped.
+    """
+    force = [float(steady_input(hold_position, a * belief.alpha, f * belief.beta)) for a, f in grid]
+    keep = [g for g, u in zip(grid, force) if u <= limit * (1.0 + 1e-9)]
+    if not keep:
+        keep = [grid[int(np.argmin(force))]]
+    i0 = min(range(len(keep)), key=lambda i: math.log(keep[i][0]) ** 2 + math.log(keep[i][1]) ** 2)
+    keep = [keep[i0]] + keep[:i0] + keep[i0 + 1:]
+    return keep, [g for g in grid if g not in keep]
 
 
 def scenario_grid(scale=(0.5, 2.0), points: int = 3, scenarios=None) -> list[tuple[float, float]]:
@@ -400,6 +434,12 @@ class RobustMPC(JointEKFEstimate, MPC):
         scenario_sigmas: with ``adapt``, the grid placed on the principal axes of the estimate's
             covariance of (ln alpha, ln beta) at +-``scenario_sigmas`` sigma on each, each no wider
             than the grid's own log span; None: the grid's factors as they are, about the estimate.
+        task_feasible: on the fixed grid (not with ``adapt``), keep only the scenarios that can hold the
+            task's reference within the actuator limit (:func:`task_feasible_scenarios`): a scenario
+            whose Eq. 5 hold force at the reference's depth exceeds the peak force is one the task
+            cannot have been set on, and in the tree it dominates the mean cost (its u_r is up to
+            4000x the limit on the map's softest tissue) and stalls the solver. Dropped scenarios are
+            in ``info()["scenarios_dropped"]``. False: the whole grid.
 
     Every other option is :class:`~graspsim.controllers.mpc.nominal.MPC`'s (solver: IPOPT on the stacked NLP).
     """
@@ -412,11 +452,15 @@ class RobustMPC(JointEKFEstimate, MPC):
                  joint_ekf: JointEKFSettings = JointEKFSettings(), warm_start: str = "primal_dual", degree: int = 3,
                  scheme: str = "radau", tol: float = 1e-10, max_iter: int = 100,
                  tree_fallback: bool = True, tree_solver: str = "sqp", adapt: bool = False,
-                 scenario_sigmas: float | None = 2.0) -> None:
+                 scenario_sigmas: float | None = 2.0, task_feasible: bool = True) -> None:
         self._init_options = {k: v for k, v in locals().items() if k != "self"}  # for the twin
         self.grid = scenario_grid(scenario_scale, scenario_points, scenarios)  # bad input before any work
         if not isinstance(adapt, bool):
             raise ConfigError("adapt", adapt, "allowed: true or false")
+        if not isinstance(task_feasible, bool):
+            raise ConfigError("task_feasible", task_feasible, "allowed: true or false")
+        self.task_feasible = task_feasible
+        self._run_grid, self._dropped = list(self.grid), []
         if adapt and estimator != "joint_ekf":
             raise ConfigError("estimator", estimator,
                               "allowed: joint_ekf with adapt (the tree is re-centred on its estimate)")
@@ -453,7 +497,7 @@ class RobustMPC(JointEKFEstimate, MPC):
         if self.estimator != "joint_ekf":
             return None
         return RobustMPC(**{**self._init_options, "estimator": "ekf", "ekf": self.joint_ekf.state_filter(),
-                            "adapt": False})
+                            "adapt": False, "task_feasible": False})
 
     def check(self, scenario) -> None:
         super().check(scenario)
@@ -468,7 +512,11 @@ class RobustMPC(JointEKFEstimate, MPC):
         if self.estimator == "joint_ekf":
             self._joint_reset(scenario)
         b = scenario.belief
-        models = [replace(b, alpha=a * b.alpha, beta=f * b.beta) for a, f in self.grid]
+        self._run_grid, self._dropped = list(self.grid), []
+        if self.task_feasible and not self.adapt:  # the fixed grid less the scenarios the task rules out
+            self._run_grid, self._dropped = task_feasible_scenarios(
+                self.grid, b, self._reference.hold_position, scenario.actuator_limit)
+        models = [replace(b, alpha=a * b.alpha, beta=f * b.beta) for a, f in self._run_grid]
         refs = [replace(self._reference, model=m) for m in models]
         n_shared = max(1, self.n_applied_intervals)
         trees = {}
@@ -567,7 +615,8 @@ class RobustMPC(JointEKFEstimate, MPC):
 
     def info(self) -> dict[str, Any]:
         out = super().info()
-        out.update({"scenarios": [list(p) for p in self.grid], "scenario_scale": list(self.scenario_scale),
+        out.update({"scenarios": [list(p) for p in self._run_grid], "scenario_scale": list(self.scenario_scale),
+                    "task_feasible": self.task_feasible, "scenarios_dropped": [list(p) for p in self._dropped],
                     "scenario_points": self.scenario_points, "n_shared_intervals": max(1, self.n_applied_intervals),
                     "tree_fallback": self.tree_fallback, "tree_solver": self.tree_solver,
                     "sqp_solves": sum(1 for s in self.solves if s.get("method") == "sqp"),

@@ -82,6 +82,7 @@ def main(args) -> int:
         result[f"learning_{conv}"] = mismatch.learning_goal(summ, names, axes)
     result["not_ok"] = [{k: r[k] for k in ("controller", *axes, "seed", "status", "message")}
                         for r in rows if r["status"] != "ok"]
+    result["cpu_per_run"] = mismatch.cpu_per_run(rows, names)
     with atomic_dir(args.out) as tmp:
         write_csv(tmp / "results.csv", rows, fields=axes + CSV_FIELDS)
         write_json(tmp / "results.json", {

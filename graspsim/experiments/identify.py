@@ -259,7 +259,7 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
     lines = [f"fldb-adaptive with the {cfg['estimator']} estimator; within {cfg['tolerance']:.0%} of the truth "
              f"(alpha {cfg['scenario']['tissue']['alpha']:g}, beta {cfg['scenario']['tissue']['beta']:g})"
              + ("; each seed's belief drawn from the joint EKF's prior" if cfg.get("prior_draws") else "")
-             + " from:",
+             + ", per noise level:",
              "noise %  seeds converged  t_conv median / max [s]   2σ coverage a/b   mean J      probe ΔJ"]
     for lvl in result["levels"]:
         cov = np.mean([[r["covered_2sigma"]["alpha"], r["covered_2sigma"]["beta"]] for r in lvl["runs"]], axis=0)

@@ -167,6 +167,18 @@ def nearest_known(cells: Sequence[dict], axes: tuple[str, str] = AXES) -> dict:
     return min(cells, key=lambda c: math.log(c[axes[0]]) ** 2 + math.log(c[axes[1]]) ** 2)
 
 
+def cpu_per_run(rows: Sequence[dict], controllers: Sequence[str]) -> dict[str, dict[str, float]]:
+    """Each controller's CPU seconds per run over the map (every run it started, ok or not):
+    median, mean and max, and ``runs`` (how many had a time). A controller's CPU time includes
+    what it builds for a cell (an NLP, a scenario tree) in the run that builds it."""
+    out: dict[str, dict[str, float]] = {}
+    for n in controllers:
+        t = [float(r["cpu_time_s"]) for r in rows if r["controller"] == n and r.get("cpu_time_s") is not None]
+        if t:
+            out[n] = {"median": float(np.median(t)), "mean": float(np.mean(t)), "max": float(np.max(t)), "runs": len(t)}
+    return out
+
+
 def robustness(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES) -> dict[str, Any]:
     """Numbers for the closing note: cells won, and each controller's mean J against its own
     at the known-model cell (:func:`nearest_known`): median and worst ratio, the worst cell,

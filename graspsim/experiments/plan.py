@@ -26,12 +26,12 @@ short enough for load balance and for little lost work on a kill."""
 _RUN_SECONDS = {"ode": 0.08, "mujoco": 0.5}
 """Rough seconds per 20-s run at the paper's period, by backend (task sizing and the plan's estimate)."""
 _CONTROLLER_FACTOR = {"mpc": 5.0, "olopt": 1.0, "mpc_rti": 125.0, "mpc_fast": 5.0, "mpc-adaptive": 1.0,
-                      "mpc-robust": 150.0, "mpc-robust-adaptive": 150.0}
+                      "mpc-robust": 20.0, "mpc-robust-adaptive": 150.0}
 """Rough cost of a run of a controller relative to a PID run (task sizing and the plan's estimate;
 MPC's is for t_p = t_a = 1 s and scales with t_p / t_a; mpc-adaptive's from the benchmark suite's
-3420 runs: 7.4-8.2 CPU-s per 20-s run at its default t_p = 1 s, t_a = 10 ms). mpc-robust: ~3 CPU-s per 20-s run at
-5 %/5 % (its 9-scenario tree by Newton SQP; minutes where IPOPT takes over on soft tissue), so a
-task is one seed and a kill loses one run."""
+3420 runs: 7.4-8.2 CPU-s per 20-s run at its default t_p = 1 s, t_a = 10 ms). mpc-robust: ~1.2-1.6 CPU-s per
+20-s run at 5 %/5 % over the 9 x 9 mismatch map (its tree of up to 9 scenarios by Newton SQP, built
+once per cell in ~5 s), so a task is one seed and a kill loses one run."""
 
 
 _EXTERNAL_FACTOR = 40.0

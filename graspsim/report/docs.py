@@ -12,6 +12,7 @@ source                                       made by (its ``command.txt``, or th
 ``docs/results/learning/``                   ``graspsim train`` at three budgets, then
                                              ``graspsim benchmark`` of the three policies
 ``docs/results/robustness/results.json``     ``graspsim mismatch`` of the learners and their twins
+``docs/results/robust-tree/results.json``    ``graspsim mismatch`` of ``mpc-robust``, its twin and ``mpc``
 ============================================ =============================================
 
 :func:`generate` turns them into Markdown pages under ``docs/results/generated/`` (each
@@ -450,9 +451,20 @@ def leaderboard_page(card: Mapping[str, Any] | None, command: str, source: str) 
     return "\n".join(lines)
 
 
-def robustness_page(results: Mapping[str, Any] | None, command: str, source: str) -> str:
-    """The learners against their known-model twins over the mismatch map: coverage, median,
-    worst cell and the failing cells, then each learner's ratio per cell."""
+LEARNER_RATIO = ("Ratio: the learner's mean J over its twin's (the same controller, estimator and re-plan "
+                 "interval, its model the truth and its learning off); within: the ratio at most the factor.")
+"""What the learners' robustness page's ratio is."""
+
+TREE_RATIO = ("Ratio: the robust MPC's mean J over its twin's (the same controller, its scenario grid "
+              "about the truth instead of the belief, with the same state estimator and re-plan interval); "
+              "within: the ratio at most the factor. A diverged run makes its cell's mean infinite.")
+"""What the fixed-grid robust MPC's page's ratio is."""
+
+
+def robustness_page(results: Mapping[str, Any] | None, command: str, source: str, about: str = LEARNER_RATIO) -> str:
+    """The learners (or the robust MPC) against their known-model twins over the mismatch map:
+    coverage, median, worst cell and the failing cells, then each one's ratio per cell; the runs
+    that did not end ok, per controller; ``about`` says what the ratio is."""
     if results is None:
         return _missing(source, command)
     # ratios to three decimals: 1.098 is within 10 %, "1.10" would not say
@@ -466,10 +478,8 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
              f"Truth grid {len(rows)} x {len(cols)} ({rows_ax.replace('_', ' ')} x {cols_ax.replace('_', ' ')}, "
              f"the truth over the model), {noise['input_noise']:g} % input and {noise['output_noise']:g} % output "
              f"noise, {len(results['seeds'])} seeds per cell, {results['sweep']['n_runs']} runs"
-             + (f", measured by {version}" if version else "") + ". "
-             "Ratio: the learner's mean J over its twin's (the same controller, estimator and re-plan interval, "
-             "its model the truth and its learning off); within: the ratio at most the factor.", "",
-             "| learner | twin | within | median | worst (cell) | failing cells |", "|---|---|---|---|---|---|"]
+             + (f", measured by {version}" if version else "") + ". " + about, "",
+             "| controller | twin | within | median | worst (cell) | failing cells |", "|---|---|---|---|---|---|"]
     for name, g in goal.items():
         worst = g.get("worst_cell")
         cell = f" ({worst[0]:g}, {worst[1]:g})" if worst else ""
@@ -491,6 +501,19 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
                 text = ratio(x, 3)
                 cells.append(f"**{text}**" if x is not None and not (x <= g["factor"]) else text)
             lines.append(f"| {rv:g} | " + " | ".join(cells) + " |")
+    cpu, bad = results.get("cpu_per_run") or {}, results.get("not_ok") or []
+    if cpu or bad:
+        lines += ["", "### Every run", "",
+                  "| controller | runs not ok (by status) | CPU s per run: median | mean | max |",
+                  "|---|---|---|---|---|"]
+        for name in list(cpu) + sorted({r["controller"] for r in bad} - set(cpu)):
+            statuses: dict[str, int] = {}
+            for r in bad:
+                if r["controller"] == name:
+                    statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+            told = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(statuses.items())) or "none"
+            c = cpu.get(name, {})
+            lines.append(f"| `{name}` | {told} | {fmt(c.get('median'))} | {fmt(c.get('mean'))} | {fmt(c.get('max'))} |")
     return "\n".join(lines) + "\n"
 
 
@@ -630,6 +653,11 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     outputs[out_dir / "robustness.md"] = robustness_page(
         rb, command_of(rb, rb_dir, "bash scripts/docs_produce.sh robustness"),
         "docs/results/robustness/results.json").encode()
+    rt_dir = docs / "results" / "robust-tree"
+    rt = _read_json(rt_dir / "results.json")
+    outputs[out_dir / "robust_tree.md"] = robustness_page(
+        rt, command_of(rt, rt_dir, "bash scripts/docs_produce.sh robust-tree"),
+        "docs/results/robust-tree/results.json", about=TREE_RATIO).encode()
 
     ln_dir = docs / "results" / "learning"
     ln_cmd = (ln_dir / "command.txt").read_text().strip() if (ln_dir / "command.txt").is_file() else \
