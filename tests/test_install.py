@@ -17,15 +17,17 @@ from graspsim import jitcache
 from graspsim.plants.mujoco import default_mjcf
 
 RUN = """
-from graspsim.controllers import make
+import numpy as np
+from graspsim.controllers.estimation.state_ekf import ExtendedKalmanFilter
 from graspsim.presets import Scenario
-from graspsim.reference import ReferenceSpec
-from graspsim.runner import run
-sc = Scenario(
-    reference_spec=ReferenceSpec(hold_start=0.4, hold_end=0.6, ramp_down_end=0.9, corner_width=0.1, t_final=1.0)
-)
-print(repr(run(make("fldb"), sc, fast=True).cost.total))
+t = np.arange(2000) * 1e-4
+xs, _ = ExtendedKalmanFilter(Scenario()).filter(1e-3 * np.sin(t), np.full(t.size, 5.0))
+print(repr(float(xs[-1, 0])))
 """
+"""A compiled, cached graspsim function: the state EKF's replay loop. It goes through the same cache
+locator (:mod:`graspsim.jitcache`) as the closed loops and compiles cold in ~25 s, against ~90 s for
+the first closed loop. The closed loops' cold start from an installed wheel, two processes at
+once, is run by ``.ci/run``."""
 
 
 def _package_files() -> set[tuple[str, float]]:
@@ -41,8 +43,9 @@ def test_the_shipped_mjcf_is_package_data():
 
 
 def test_two_cold_processes_share_a_fresh_cache_and_write_nothing_into_the_package(tmp_path):
-    """Two processes started at once on an empty cache directory both compile or load the loop,
-    give the same J exactly, and the cache lands in the user directory, not the package."""
+    """Two processes started at once on an empty cache directory both compile or load a cached
+    function (:data:`RUN`), give the same number exactly, and the cache lands in the user
+    directory, not the package; a third loads it and gives the same number."""
     before = _package_files()
     env = dict(os.environ, GRASPSIM_CACHE_DIR=str(tmp_path))
     procs = [subprocess.Popen([sys.executable, "-c", RUN], env=env, stdout=subprocess.PIPE,
@@ -53,7 +56,7 @@ def test_two_cold_processes_share_a_fresh_cache_and_write_nothing_into_the_packa
     js = [out.strip() for out, _ in outs]
     assert js[0] == js[1] and float(js[0]) > 0.0
     cached = list((tmp_path / "numba" / jitcache.source_digest()).rglob("*.nbi"))
-    assert cached, "the compiled loop was not cached in GRASPSIM_CACHE_DIR"
+    assert cached, "the compiled function was not cached in GRASPSIM_CACHE_DIR"
     assert _package_files() <= before, "a numba cache file was written inside the installed package"
     # a third process loads what the first two left, and computes the same number
     third = subprocess.run([sys.executable, "-c", RUN], env=env, capture_output=True, text=True, timeout=600)
