@@ -219,10 +219,11 @@ def test_task_feasible_scenarios_are_those_that_hold_the_reference_within_the_li
 
 def test_robust_tree_on_soft_tissue_keeps_the_feasible_scenarios_and_converges():
     """Tissue at 0.57 x the belief's alpha and beta (the soft side of the mismatch map): at its hold
-    depth the 3 x 3 grid's scenarios need 18..1700 N to hold the reference (Eq. 5); with all nine
-    the tree stalled and fell back to the nominal plan at every warm re-plan (and the grasp
-    diverged). Kept are the two within the 50-N limit, (1, 0.5) nearest the belief first: every
-    warm re-plan is then a converged Newton SQP and none falls back."""
+    depth the 3 x 3 grid's scenarios need 18..1700 N to hold the reference (Eq. 5). With all nine
+    (``task_feasible=False``) this very run fell back to the nominal plan at each of its 3 warm
+    re-plans and diverged, in 49 s (measured, not run here). Kept are the two within the 50-N
+    limit, (1, 0.5) nearest the belief first: every warm re-plan is then a converged Newton SQP
+    and none falls back."""
     sc = cell_scenario(Scenario(reference_spec=SHORT), 0.57, 0.57).with_noise(5.0, 5.0, seed=0)
     c = make("mpc-robust", applied_horizon=0.5)
     r = run(c, sc, fast=False)
