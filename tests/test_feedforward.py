@@ -102,3 +102,25 @@ def test_a_feedforward_without_the_tissue_memory_does_not_track_qlv():
     sc = Scenario(plant_tissue=RECORDS["qlv"], reference_spec=SHORT_REFERENCE)  # belief: exponential
     r = run(make("feedforward"), sc)
     assert np.max(np.abs(r.x[:, 0] - r.x_ref[:, 0])) > 1e-3
+
+
+def test_cached_tables_are_read_only_and_survive_a_learner_writing_its_copy():
+    """The process's feedforward and terminal tables (shared by every run on one task) are
+    read-only; ``mpc-adaptive``, which rewrites its feedforward at each re-plan, writes its own
+    copy, so after its run the cached tables still equal Eq. 1 and x_r recomputed from scratch
+    (tolerance 0: the same arithmetic on the same times)."""
+    from graspsim.controllers.feedback.feedforward import feedforward_table, sample_times
+    from graspsim.controllers.mpc.nominal import terminal_table
+
+    sc = Scenario(reference_spec=SHORT_REFERENCE, conventions=Conventions(sample_period=1e-3),
+                  tissue=TissueParams(alpha=40.0, beta=12.0), model=TissueParams()).with_noise(5.0, 5.0, seed=1)
+    ref, n, dt = sc.belief_reference, sc.n_samples, sc.conventions.sample_period
+    run(make("mpc-adaptive", applied_horizon=0.1), sc)
+    u = feedforward_table(ref, n, dt, sc.model_tissue)
+    x = terminal_table(ref, n, dt, 1.0)
+    assert not u.flags.writeable and not x.flags.writeable
+    with pytest.raises(ValueError):
+        u[0] = 1.0
+    np.testing.assert_array_equal(u, feedforward_force(ref, sample_times(n, dt), sc.model_tissue))
+    x1r, x2r, _ = ref.evaluate(np.arange(n) * dt + 1.0)
+    np.testing.assert_array_equal(x, np.stack([x1r, x2r], axis=1))

@@ -160,6 +160,21 @@ def _grid_states(reference, record, step: float, n_grid: int) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=8)  # 1.6 MB each at 200,000 samples; a sweep meets one per task and belief
+def feedforward_table(reference, n: int, sample_period: float, record: TissueRecord | None = None, *,
+                      midpoint: bool = True) -> np.ndarray:
+    """(n,) u_ff of Eq. 1 at each sample's time (:func:`sample_times`; at most t_final), cached per
+    process and read-only: :func:`feedforward_force` on the sample grid.
+
+    Every run of a sweep on one task and belief shares this table (at 200,000 samples it was
+    ~50 ms of a 0.2-s MPC run, and of a feedforward or OLOPT run); callers that change it copy it.
+    """
+    t = np.minimum(sample_times(n, sample_period, midpoint=midpoint), reference.spec.t_final)
+    u = feedforward_force(reference, t, record)
+    u.flags.writeable = False
+    return u
+
+
 def sample_times(n: int, sample_period: float, *, midpoint: bool = True) -> np.ndarray:
     """(n,) times [s] at which the force of sample k is taken: t_k + dt/2 (``midpoint``) or t_k."""
     return (np.arange(n) + (0.5 if midpoint else 0.0)) * sample_period
@@ -176,9 +191,11 @@ class Feedforward(Controller):
         self._table = np.zeros((0, 1))
 
     def reset(self, scenario) -> None:
-        t = sample_times(scenario.n_samples, scenario.conventions.sample_period, midpoint=self.midpoint)
         record = scenario.model_tissue  # None: the exponential law of the belief
-        self._table = feedforward_force(scenario.belief_reference, t, record)[:, None]  # the model along the task's x_r
+        # the model along the task's x_r (t_k + dt/2 < t_final: the table's bound on t is not reached)
+        u = feedforward_table(scenario.belief_reference, scenario.n_samples, scenario.conventions.sample_period,
+                              record, midpoint=self.midpoint)
+        self._table = u[:, None].copy()
 
     def act(self, k, t, y) -> float:
         return laws.table_law(None, None, self._table[k], y[0], y[1])

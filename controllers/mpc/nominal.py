@@ -87,6 +87,7 @@ the warm start is shifted by the whole intervals t_a spans (none for t_a < h).
 
 from __future__ import annotations
 
+import functools
 import inspect
 import typing
 from dataclasses import asdict
@@ -99,6 +100,7 @@ from graspsim.controllers.core.base import CompiledLaw, Controller, register
 from graspsim.controllers.core.lawparams import EstimatorParams, TableParams
 from graspsim.controllers.estimation.registry import require_estimator
 from graspsim.controllers.estimation.state_ekf import EKFSettings, estimator
+from graspsim.controllers.optimal.codegen import CODEGEN
 from graspsim.controllers.optimal.rti import HESSIANS, QP_SOLVERS, rti_solver
 from graspsim.controllers.optimal.transcription import (
     SOLVERS,
@@ -159,6 +161,10 @@ class MPC(Controller):
             stopping the run with a SolverError (counted in ``info()["rti_fallbacks"]``).
         rti_qp_solver: the RTI's QP solver on the condensed QP, ``"riccati"`` (default; HPIPM once
             an input limit is set) or ``"hpipm"`` (:data:`graspsim.controllers.optimal.rti.QP_SOLVERS`).
+        rti_codegen: ``"off"`` (default: CasADi's virtual machine) or ``"c"``: the RTI step's
+            functions as generated C, compiled once per structure and machine by the system C
+            compiler and cached; the same numbers to the bit, the step several times faster
+            (:mod:`graspsim.controllers.optimal.codegen`).
         replan_fallback: a re-plan whose solver fails (SolverError) applies the last solved plan's
             continuation over its window instead, if that plan reaches past the window (t_a < t_p),
             and the next re-plan starts cold; counted in ``info()["replan_fallbacks"]``. Without
@@ -189,6 +195,7 @@ class MPC(Controller):
         rti_hessian: str = "gauss_newton",
         rti_fallback: bool = True,
         rti_qp_solver: str = "riccati",
+        rti_codegen: str = "off",
         replan_fallback: bool = True,
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
@@ -206,6 +213,7 @@ class MPC(Controller):
         require_choice("mode", mode, MODES)
         require_choice("rti_hessian", rti_hessian, HESSIANS)
         require_choice("rti_qp_solver", rti_qp_solver, QP_SOLVERS)
+        require_choice("rti_codegen", rti_codegen, CODEGEN)
         if mode == "rti" and warm_start == "none":
             raise ConfigError("warm_start", warm_start, "allowed: 'primal_dual' or 'primal' in mode 'rti' "
                               "(each RTI step linearises at the previous solution)")
@@ -222,6 +230,7 @@ class MPC(Controller):
         self.rti_hessian = rti_hessian
         self.rti_fallback = bool(rti_fallback)
         self.rti_qp_solver = rti_qp_solver
+        self.rti_codegen = rti_codegen
         if not isinstance(replan_fallback, bool):
             raise ConfigError("replan_fallback", replan_fallback, "allowed: true or false")
         self.replan_fallback = replan_fallback
@@ -289,15 +298,14 @@ class MPC(Controller):
         self._model_problem = self._problem  # the belief's own problem (a subclass may plan on another)
         self._nx = self._problem.nx  # the plan's initial state: (x1, x2, z_1..z_n)
         self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback,
-                                qp_solver=self.rti_qp_solver)
+                                qp_solver=self.rti_qp_solver, codegen=self.rti_codegen)
                      if self.mode == "rti" else None)
         # the reference at every collocation point of the run (and a horizon beyond), once per
         # reset and phase: a re-plan at sample k reads rows k//per .. k//per + K - 1 of the
         # table of phase k % per (re-plans on the mesh of t = 0: phase 0 only)
         self._n_mesh = -(-self._n // self._per) + self.n_intervals
         self._ref_tables = {0: self._problem.reference_table(self._reference, self._n_mesh)}
-        x1r, x2r, _ = self._reference.evaluate(np.arange(self._n) * dt + self.prediction_horizon)
-        self._terminal_table = np.stack([x1r, x2r], axis=1)
+        self._terminal_table = terminal_table(self._reference, self._n, dt, self.prediction_horizon)
         self._uff = feedforward_samples(self.transcription, self._reference, self._n, dt, model)
         self._table = np.zeros((self._n, 1))
         self._next = 0
@@ -527,6 +535,7 @@ class MPC(Controller):
             "mode": self.mode,
             "rti_hessian": self.rti_hessian if self.mode == "rti" else None,
             "rti_qp_solver": self.rti_qp_solver if self.mode == "rti" else None,
+            "rti_codegen": self.rti_codegen if self.mode == "rti" else None,
             "rti_fallbacks": sum(1 for s in self.solves if s.get("fallback")),
             "replan_fallbacks": sum(1 for s in self.solves if s.get("replan_fallback")),
             "transcription": asdict(self.transcription),
@@ -539,6 +548,16 @@ class MPC(Controller):
             "iterations_total": int(iters.sum()),
             "solves": list(self.solves),
         }
+
+
+@functools.lru_cache(maxsize=4)  # 3.2 MB each at 200,000 samples; a sweep meets one per task and belief
+def terminal_table(reference, n: int, sample_period: float, horizon: float) -> np.ndarray:
+    """(n, 2) x_r(t_k + t_p) at every sample k, the end of the horizon of a re-plan at t_k; cached
+    per process and read-only (every run of a sweep on one task shares it: ~40 ms a run)."""
+    x1r, x2r, _ = reference.evaluate(np.arange(n) * sample_period + horizon)
+    table = np.stack([x1r, x2r], axis=1)
+    table.flags.writeable = False
+    return table
 
 
 def _variant(name: str, defaults: dict[str, Any], doc: str, base: type | None = None, module: str = __name__) -> type:

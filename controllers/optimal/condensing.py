@@ -40,9 +40,11 @@ for Radau and Legendre, d <= 9; smallest pivot >= 0.12 of its largest entry), an
 perturbs it little at the mesh intervals in use; each preparation returns the smallest
 |pivot| (below :data:`PIVOT_MIN` the RTI solves the uncondensed QP instead).
 
-Cost (MPC's problem, K = 100, d = 3, held correction; one CasADi SX virtual machine call each):
-the preparation ~79,000 instructions (the linearisation itself ~11,000), ~0.12 ms; the
-Riccati forward pass with the recovery ~24,000, ~0.04 ms.
+Cost (MPC's problem, K = 100, d = 3, held correction; one CasADi SX function call each):
+the preparation ~90,000 instructions (the linearisation itself ~11,000), the Riccati forward
+pass with the recovery ~25,000. Measured on a 2-core EPYC virtual machine: 0.55 and 0.086 ms
+in CasADi's virtual machine, 0.05 and 0.006-0.010 ms as compiled C
+(:mod:`graspsim.controllers.optimal.codegen`).
 
 **Riccati.** Without inequality bounds (the default unconstrained force) the condensed QP is
 an equality-constrained linear-quadratic problem, z_{k+1} = A_k z_k + B_k u_k + b_k, z_0 = z0bar,

@@ -62,6 +62,7 @@ import time as _time
 import casadi as ca
 import numpy as np
 
+from graspsim.controllers.optimal.codegen import CODEGEN, compiled
 from graspsim.controllers.optimal.condensing import PIVOT_MIN, CondensedQP
 from graspsim.controllers.optimal.transcription import CollocationProblem, CollocationSolution
 from graspsim.errors import ConfigError, SolverError, require_choice
@@ -122,6 +123,10 @@ class RTISolver:
         cpu_timing: also measure the thread's CPU time of both phases (``stats["cpu_time"]``),
             outside their wall-time windows. Off by default: reading a thread's CPU clock is a
             system call, which on a virtual machine can cost more than the step itself.
+        codegen: ``"off"`` (default) evaluates the step's CasADi functions in CasADi's virtual
+            machine; ``"c"`` runs them as generated C, compiled by the system C compiler once per
+            structure and machine and cached (:mod:`graspsim.controllers.optimal.codegen`): the
+            same numbers to the bit, the preparation ~10x faster, compiled in tens of seconds the first time.
 
     :meth:`solve` has the signature of :meth:`CollocationProblem.solve` (``start`` is then
     required: the point to linearise at) and returns the same record; ``stats`` carries the
@@ -136,7 +141,7 @@ class RTISolver:
     def __init__(self, problem: CollocationProblem, *, hessian: str = "gauss_newton",
                  qp_solver: str = "riccati", condense: bool = True, qp_max_iter: int = 50,
                  fallback: bool = False, residual_check: bool = False, hpipm_mode: str | None = None,
-                 cpu_timing: bool = False) -> None:
+                 cpu_timing: bool = False, codegen: str = "off") -> None:
         require_choice("hessian", hessian, HESSIANS)
         require_choice("qp_solver", qp_solver, QP_SOLVERS)
         if not isinstance(condense, bool):
@@ -148,6 +153,8 @@ class RTISolver:
             raise ConfigError("qp_max_iter", qp_max_iter, "allowed: an integer >= 1")
         if hpipm_mode is not None:
             require_choice("hpipm_mode", hpipm_mode, HPIPM_MODES)
+        require_choice("codegen", codegen, CODEGEN)
+        self.codegen = codegen
         self._modes = _HPIPM_MODES if hpipm_mode is None else ((False, hpipm_mode), (True, hpipm_mode))
         self.problem, self.hessian, self.qp_solver, self.condense = problem, hessian, qp_solver, condense
         self.fallback = bool(fallback)
@@ -169,7 +176,7 @@ class RTISolver:
         self._objective = ca.Function("rti_objective", [w, p], [f])
         self._H_sp, self._A_sp = H.sparsity(), A.sparsity()
         self._full_qp: dict = {}
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self.condensed: CondensedQP | None = None
         self._cfun: dict = {}
         lin = [H, A, grad]
@@ -189,6 +196,32 @@ class RTISolver:
         self.split_exact = not any(ca.depends_on(e, x0_par) for e in lin)
         """True if the linearisation does not depend on x0 (the preparation/feedback split is exact)."""
         self._local = threading.local()
+        # the SX functions a step calls, by name; with codegen "c" each is compiled on first use,
+        # and those of this solver's own QP path here, before any step
+        self._functions = {"prep": self._prep, "resid": self._resid, "objective": self._objective}
+        if condense:
+            cprep, recover = self._cfun["hpipm"]
+            self._functions.update(general=cq.general, cprep=cprep, recover=recover)
+            if "riccati" in self._cfun:
+                self._functions.update(zip(("ric_prep", "ric_fb"), self._cfun["riccati"]))
+        self._native: dict = {}
+        if codegen == "c":
+            path = (("prep", "resid") if not condense else
+                    ("ric_prep", "ric_fb") if qp_solver == "riccati" else ("cprep", "recover"))
+            for name in (*path, "general", "objective"):
+                if name in self._functions:
+                    self.function(name)
+
+    def function(self, name: str) -> ca.Function:
+        """The step's function ``name``: CasADi's (``codegen="off"``) or its compiled C (``"c"``,
+        :mod:`graspsim.controllers.optimal.codegen`: the same outputs to the bit)."""
+        if self.codegen == "off":
+            return self._functions[name]
+        with self._lock:
+            fn = self._native.get(name)
+            if fn is None:
+                fn = self._native[name] = compiled(self._functions[name])
+        return fn
 
     def _full_qp_calls(self) -> dict:
         """The HPIPM calls of the uncondensed QP (built on first use)."""
@@ -430,22 +463,27 @@ class _BufferedCall:
 
 
 class _ThreadState:
-    """One thread's buffered calls of the solver's functions and its prepared point."""
+    """One thread's buffered calls of the solver's functions and its prepared point.
+
+    The calls of the step's functions (``prep``, ``resid``, ``objective``, ``general``, ``cprep``,
+    ``recover``, ``ric_prep``, ``ric_fb``: :meth:`RTISolver.function`) are made on first use.
+    """
 
     def __init__(self, solver: RTISolver) -> None:
         self._solver = solver
-        self.prep, self.resid = _BufferedCall(solver._prep), _BufferedCall(solver._resid)
-        self.objective = _BufferedCall(solver._objective)
         self._full: dict | None = None
-        cf = solver._cfun
         if solver.condensed is not None:
-            self.general = _BufferedCall(solver.condensed.general)
-            self.cprep, self.recover = (_BufferedCall(fn) for fn in cf["hpipm"])
-            self.cqps = {bounded: _BufferedCall(qp) for bounded, qp in cf["hpipm_qp"].items()}
-        if "riccati" in cf:
-            self.ric_prep, self.ric_fb = (_BufferedCall(fn) for fn in cf["riccati"])
+            self.cqps = {bounded: _BufferedCall(qp) for bounded, qp in solver._cfun["hpipm_qp"].items()}
         self.qp: _BufferedCall | None = None
         self.prepared: dict | None = None
+
+    def __getattr__(self, name: str) -> _BufferedCall:
+        # only for a call not made yet: it becomes an attribute, so the next use is a plain lookup
+        if name.startswith("_") or name not in self._solver._functions:
+            raise AttributeError(name)
+        call = _BufferedCall(self._solver.function(name))
+        setattr(self, name, call)
+        return call
 
     def full_qps(self) -> dict:
         """This thread's calls of the uncondensed QP (built on first use)."""
@@ -461,12 +499,13 @@ _SOLVERS_MAX = 8
 
 
 def rti_solver(problem: CollocationProblem, *, hessian: str = "gauss_newton", fallback: bool = False,
-               qp_solver: str = "riccati") -> RTISolver:
-    """The :class:`RTISolver` of a built problem, cached per (problem, hessian, fallback, qp_solver):
-    built once per structure."""
-    key = (id(problem), hessian, bool(fallback), qp_solver)
+               qp_solver: str = "riccati", codegen: str = "off") -> RTISolver:
+    """The :class:`RTISolver` of a built problem, cached per (problem, hessian, fallback, qp_solver,
+    codegen): built once per structure."""
+    key = (id(problem), hessian, bool(fallback), qp_solver, codegen)
     if key not in _SOLVERS:
         while len(_SOLVERS) >= _SOLVERS_MAX:
             _SOLVERS.pop(next(iter(_SOLVERS)))
-        _SOLVERS[key] = (problem, RTISolver(problem, hessian=hessian, fallback=fallback, qp_solver=qp_solver))
+        _SOLVERS[key] = (problem, RTISolver(problem, hessian=hessian, fallback=fallback, qp_solver=qp_solver,
+                                            codegen=codegen))
     return _SOLVERS[key][1]

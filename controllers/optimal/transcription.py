@@ -109,7 +109,7 @@ import casadi as ca
 import numpy as np
 
 from graspsim import tissues
-from graspsim.controllers.feedback.feedforward import feedforward, feedforward_force, sample_times
+from graspsim.controllers.feedback.feedforward import feedforward, feedforward_force, feedforward_table
 from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
 from graspsim.params import CostWeights, TissueParams
@@ -804,7 +804,7 @@ def feedforward_samples(options: TranscriptionOptions, reference: Reference, n: 
     """
     if not options.feedforward:
         return np.zeros(n)
-    return feedforward_force(reference, np.minimum(sample_times(n, sample_period), reference.spec.t_final), model)
+    return feedforward_table(reference, n, sample_period, model).copy()  # the process's table, this run's copy
 
 
 def model_record(tissue: TissueParams, model: TissueRecord | None = None) -> TissueRecord:

@@ -11,6 +11,7 @@ import numpy as np
 
 from graspsim.bench.timing import BenchFailed
 from graspsim.controllers import make
+from graspsim.controllers.optimal.codegen import compiler
 from graspsim.presets import Scenario
 from graspsim.reference import ReferenceSpec
 from graspsim.runner import run
@@ -118,9 +119,13 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
     }
 
 def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_every: int = 100,
-                   n_variant_steps: int = 200) -> dict[str, Any]:
+                   n_variant_steps: int = 200, codegen: str | None = None) -> dict[str, Any]:
     """RTI MPC (``mpc_rti``: t_p = 1 s, one condensed QP per re-plan) re-planning every ``applied_horizon``
     over the whole run at 5 %/5 % noise: per-solve times and the run's wall time.
+
+    ``codegen``: the step's functions as compiled C (``"c"``, ``rti_codegen``) or in CasADi's
+    virtual machine (``"off"``); None: ``"c"`` where there is a C compiler. The library is
+    compiled (or loaded from the cache) in the controller's reset, outside the timed run.
 
     ``mpc_rti_solve_ms`` are the run's RTI steps (the first, converged plan excluded): the
     whole step (``median``, ``p99``), its preparation (linearisation, condensing, the Riccati
@@ -139,7 +144,9 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     ``rti_qp_variants``: :func:`rti_qp_variants` on ``n_variant_steps`` of the run's re-plans.
     """
     sc = scenario.with_noise(5.0, 5.0, seed=0)
-    c = make("mpc_rti", applied_horizon=applied_horizon)
+    if codegen is None:
+        codegen = "c" if compiler() else "off"
+    c = make("mpc_rti", applied_horizon=applied_horizon, rti_codegen=codegen)
     c.reset(sc)  # builds (and caches) the NLP, the cold solver and the RTI's QP outside the timed run
     t0, c0 = time.perf_counter(), time.process_time()
     r = run(c, sc, backend="ode")
@@ -160,7 +167,8 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
         return float(f(a)) if a.size else float("nan")
 
     t_final = scenario.reference_spec.t_final
-    variants = rti_qp_variants(c, first=min(1000, len(c.solves) // 2), n_steps=n_variant_steps)
+    variants = rti_qp_variants(c, first=min(1000, len(c.solves) // 2), n_steps=n_variant_steps,
+                               compiled_c=codegen == "c")
     return {
         **variants,
         "mpc_rti_solve_ms": {
@@ -174,7 +182,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
             "n_solves": len(c.solves), "n_rti_steps": len(steps), "n_checked": len(rel),
             "n_fallbacks": sum(1 for s in c.solves if s.get("fallback")),
             "qp_solver": c.rti_qp_solver, "qp_used": sorted({c.solves[i].get("qp", "?") for i in steps}),
-            "hessian": c.rti_hessian,
+            "hessian": c.rti_hessian, "codegen": codegen,
             "prediction_horizon_s": c.prediction_horizon, "n_intervals": c.n_intervals,
             "applied_horizon_s": c.applied_horizon, "target_p99_ms": 1.0,
         },
@@ -184,14 +192,15 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
                         "n_replans": len(c.solves), "target_wall_s": t_final},
     }
 
-def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200) -> dict[str, Any]:
+def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200, compiled_c: bool = False) -> dict[str, Any]:
     """One RTI step solved by each QP variant on the same problems: where the step's time goes.
 
     ``mpc``: an ``mpc_rti`` controller after its run. The problems are its recorded re-plans
     ``first .. first + n_steps`` (x0, reference window, terminal data); each variant steps from
     the same start, the previous step of the default solver's chain (one converged solve
     before the first). Variants: the Riccati recursion on the condensed QP (the default), HPIPM
-    on the condensed QP in each of its modes, and HPIPM on the uncondensed QP. Per variant [ms]:
+    on the condensed QP in each of its modes, and HPIPM on the uncondensed QP, each in CasADi's
+    virtual machine, and with ``compiled_c`` the default as compiled C too. Per variant [ms]:
     the step (median, p99), its preparation, the QP solver's call alone (``qp_call``: HPIPM
     alone is the floor of any HPIPM-based step) and the largest relative difference of the
     step's J from the default's (all solve the same QP: ~1e-10).
@@ -211,6 +220,8 @@ def rti_qp_variants(mpc, *, first: int = 1000, n_steps: int = 200) -> dict[str, 
     variants = {"riccati (condensed)": {}}
     variants.update({f"hpipm {m} (condensed)": {"qp_solver": "hpipm", "hpipm_mode": m} for m in HPIPM_MODES})
     variants["hpipm speed (uncondensed)"] = {"qp_solver": "hpipm", "condense": False, "hpipm_mode": "speed"}
+    if compiled_c:
+        variants["riccati (condensed, compiled C)"] = {"codegen": "c"}
     out, ref_J = {}, None
     for name, kw in variants.items():
         t_build = time.perf_counter()
