@@ -17,6 +17,7 @@ saturates the actuator or swamps the sensor, and nothing is left to compare.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,20 +73,34 @@ def validate_seed(seed: object) -> int:
     return int(seed)
 
 
+@functools.lru_cache(maxsize=20)  # <= 3.2 MB each at 200,000 samples: a map's 10 seeds, both streams
+def standard_normals(seed: int, n: int, stream: int) -> np.ndarray:
+    """The standard normal draws of one stream of ``seed``, read-only and cached per process:
+    ``stream`` 0 the input's (n,), 1 the output's (n, 2) (position, velocity). The streams are
+    the two children of ``numpy.random.SeedSequence(seed)``.
+
+    Every run of a sweep with the same seed (every cell, every controller) scales the same draws
+    (common random numbers), so a process draws each seed once: ~7 ms a run at 200,000 samples.
+    """
+    child = np.random.SeedSequence(seed).spawn(2)[stream]
+    z = np.random.default_rng(child).standard_normal(n if stream == 0 else (n, 2))
+    z.flags.writeable = False
+    return z
+
+
 def draw_noise(spec: NoiseSpec, n: int, *, seed: int, tissue: TissueParams) -> NoiseDraw:
     """Noise for ``n`` sample periods at the levels of ``spec``, reproducible from ``seed``.
 
     A stream at level 0 is all zeros and is not drawn (the streams are independent
-    children of the seed, so skipping one changes no other).
+    children of the seed, so skipping one changes no other). The arrays are the caller's own.
     """
     seed = validate_seed(seed)
-    input_ss, output_ss = np.random.SeedSequence(seed).spawn(2)
     s_in = spec.input_pct / 100.0 * tissue.peak_force
     s_p = spec.output_pct / 100.0 * tissue.max_position
     s_v = spec.output_pct / 100.0 * tissue.max_velocity
-    w = s_in * np.random.default_rng(input_ss).standard_normal(n) if s_in > 0 else np.zeros(n)
+    w = s_in * standard_normals(seed, n, 0) if s_in > 0 else np.zeros(n)
     if s_p > 0 or s_v > 0:
-        z_out = np.random.default_rng(output_ss).standard_normal((n, 2))
+        z_out = standard_normals(seed, n, 1)
         vp, vv = s_p * z_out[:, 0], s_v * z_out[:, 1]
     else:
         vp, vv = np.zeros(n), np.zeros(n)

@@ -62,3 +62,22 @@ def test_full_scale_noise_is_allowed_and_scaled():
     """100 % input noise has the peak force as its std (to the sample's 1 % here)."""
     d = draw_noise(NoiseSpec(100.0, 100.0), N, seed=1, tissue=TissueParams())
     assert np.std(d.input) == pytest.approx(50.0, rel=0.01)
+
+
+def test_cached_draws_are_the_seed_sequence_streams_and_the_callers_arrays_are_their_own():
+    """The per-process cache of the standard normals changes no number: the draws are those of
+    the seed's two SeedSequence children drawn directly (tolerance 0), and writing into one run's
+    noise leaves the next run's draw of the same seed untouched."""
+    t = TissueParams()
+    a = draw_noise(NoiseSpec(2.0, 3.0), 5000, seed=11, tissue=t)
+    ins, outs = np.random.SeedSequence(11).spawn(2)
+    z_in = np.random.default_rng(ins).standard_normal(5000)
+    z_out = np.random.default_rng(outs).standard_normal((5000, 2))
+    np.testing.assert_array_equal(a.input, 0.02 * t.peak_force * z_in)
+    np.testing.assert_array_equal(a.position, 0.03 * t.max_position * z_out[:, 0])
+    np.testing.assert_array_equal(a.velocity, 0.03 * t.max_velocity * z_out[:, 1])
+    a.input[:] = 0.0
+    a.position[:] = 0.0
+    b = draw_noise(NoiseSpec(2.0, 3.0), 5000, seed=11, tissue=t)
+    np.testing.assert_array_equal(b.input, 0.02 * t.peak_force * z_in)
+    np.testing.assert_array_equal(b.position, 0.03 * t.max_position * z_out[:, 0])
