@@ -4,8 +4,8 @@ CasADi evaluates an SX ``Function`` in its virtual machine, one instruction at a
 preparation (:mod:`graspsim.controllers.optimal.rti`) is ~90,000 such instructions per re-plan on
 MPC's problem (K = 100, Radau 3), most of the step's time. Generated as C
 (:class:`casadi.CodeGenerator`) and compiled, the same instructions run as straight-line machine
-code, as acados and CasADi's own ``jit`` option run theirs. ``graspsim bench`` measures both
-(``mpc_rti_solve_ms`` and ``rti_codegen``).
+code, as acados and CasADi's own ``jit`` option run theirs. ``graspsim bench`` times the 1-ms run
+with it (``mpc_rti_solve_ms``) and one step both ways on the same problems (``rti_qp_variants``).
 
 **The same numbers.** The generated code is the virtual machine's instruction sequence in the same
 order, in IEEE double. It is compiled without ``-ffast-math`` (no reassociation) and with
