@@ -124,9 +124,15 @@ def task_feasible_scenarios(grid, belief, hold_position: float, limit: float) ->
     keep = [g for g, u in zip(grid, force) if u <= limit * (1.0 + 1e-9)]
     if not keep:
         keep = [grid[int(np.argmin(force))]]
-    i0 = min(range(len(keep)), key=lambda i: math.log(keep[i][0]) ** 2 + math.log(keep[i][1]) ** 2)
-    keep = [keep[i0]] + keep[:i0] + keep[i0 + 1:]
+    keep = nominal_first(keep)
     return keep, [g for g in grid if g not in keep]
+
+
+def nominal_first(pairs: list) -> list:
+    """``pairs`` of (alpha factor, beta factor) with the one nearest (1, 1) in log distance first,
+    the others in their order (the tree's first scenario is its nominal one)."""
+    i0 = min(range(len(pairs)), key=lambda i: math.log(pairs[i][0]) ** 2 + math.log(pairs[i][1]) ** 2)
+    return [pairs[i0]] + pairs[:i0] + pairs[i0 + 1:]
 
 
 def scenario_grid(scale=(0.5, 2.0), points: int = 3, scenarios=None) -> list[tuple[float, float]]:
@@ -158,8 +164,7 @@ def scenario_grid(scale=(0.5, 2.0), points: int = 3, scenarios=None) -> list[tup
     for a, b in pairs:
         if not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
             raise ConfigError("scenarios", (a, b), "allowed: finite factors > 0")
-    i0 = min(range(n), key=lambda i: math.log(pairs[i][0]) ** 2 + math.log(pairs[i][1]) ** 2)
-    return [pairs[i0]] + pairs[:i0] + pairs[i0 + 1:]
+    return nominal_first(pairs)
 
 
 class ScenarioWindows(tuple):
