@@ -154,7 +154,8 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         rec = self.solves[i]
         model = replace(self._belief, **rec["model"])
         ref = replace(self._reference, model=model)
-        opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
+        opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver,
+                                       "codegen": "off"})
         pr = problem(model, self._weights, self.n_intervals, opts)
         return pr.solve(rec["x0"], pr.reference_samples(ref, rec["k"] * self._dt), t0=rec["t"],
                         x_final=self._terminal_reference(rec["t"]), terminal_weights=self.terminal_weights,

@@ -40,8 +40,9 @@ from the EKF estimate at 5 %/5 % noise (``graspsim.bench.mpc_solves``), 2 cores:
   99th percentile once the solver is called through ``Function.buffer`` (no numpy-to-DM
   conversion), the whole 2000-solve run in ~4-5 s; cold IPOPT ~4.3 ms. The
   plans equal cold IPOPT's to ~1e-10 (relative in J, and in N).
-* JIT-compiling fatrop's functions (gcc -O1) saved a further ~0.2 ms per solve at a ~20 s
-  build per process: not done (every test and sweep worker would pay the build).
+* with the NLP's functions as compiled C (``codegen="c"``, compiled once per structure and
+  machine, :mod:`graspsim.controllers.optimal.codegen`): ~1.5 ms median against ~2.65 ms in
+  CasADi's virtual machine, the same solves to the bit (measured here, 2 cores, 2000 solves).
 
 All solve the same NLP (one shared transcription); fatrop does IPOPT's iterations
 (2 per warm solve, 3 on larger jumps) on a cheaper linear algebra.
@@ -100,7 +101,7 @@ from graspsim.controllers.core.base import CompiledLaw, Controller, register
 from graspsim.controllers.core.lawparams import EstimatorParams, TableParams
 from graspsim.controllers.estimation.registry import require_estimator
 from graspsim.controllers.estimation.state_ekf import EKFSettings, estimator
-from graspsim.controllers.optimal.codegen import CODEGEN
+from graspsim.controllers.optimal.codegen import resolve as resolve_codegen
 from graspsim.controllers.optimal.rti import HESSIANS, QP_SOLVERS, rti_solver
 from graspsim.controllers.optimal.transcription import (
     SOLVERS,
@@ -161,10 +162,12 @@ class MPC(Controller):
             stopping the run with a SolverError (counted in ``info()["rti_fallbacks"]``).
         rti_qp_solver: the RTI's QP solver on the condensed QP, ``"riccati"`` (default; HPIPM once
             an input limit is set) or ``"hpipm"`` (:data:`graspsim.controllers.optimal.rti.QP_SOLVERS`).
-        rti_codegen: ``"off"`` (default: CasADi's virtual machine) or ``"c"``: the RTI step's
-            functions as generated C, compiled once per structure and machine by the system C
-            compiler and cached; the same numbers to the bit, the step several times faster
-            (:mod:`graspsim.controllers.optimal.codegen`).
+        codegen: ``"c"``: the CasADi functions each re-plan evaluates (the NLP solver's objective,
+            constraints and derivatives, and the RTI step's) as generated C, compiled once per
+            structure and machine by the system C compiler and cached: the same numbers to the bit,
+            each solve faster (:mod:`graspsim.controllers.optimal.codegen`); ``"off"``: CasADi's
+            virtual machine; ``"auto"``: ``"c"`` where there is a C compiler; None (default): the
+            process's default, ``$GRASPSIM_CODEGEN`` (the sweep commands' ``--codegen``), else ``"off"``.
         replan_fallback: a re-plan whose solver fails (SolverError) applies the last solved plan's
             continuation over its window instead, if that plan reaches past the window (t_a < t_p),
             and the next re-plan starts cold; counted in ``info()["replan_fallbacks"]``. Without
@@ -195,7 +198,7 @@ class MPC(Controller):
         rti_hessian: str = "gauss_newton",
         rti_fallback: bool = True,
         rti_qp_solver: str = "riccati",
-        rti_codegen: str = "off",
+        codegen: str | None = None,
         replan_fallback: bool = True,
     ) -> None:
         require_positive("prediction_horizon", prediction_horizon)
@@ -213,7 +216,6 @@ class MPC(Controller):
         require_choice("mode", mode, MODES)
         require_choice("rti_hessian", rti_hessian, HESSIANS)
         require_choice("rti_qp_solver", rti_qp_solver, QP_SOLVERS)
-        require_choice("rti_codegen", rti_codegen, CODEGEN)
         if mode == "rti" and warm_start == "none":
             raise ConfigError("warm_start", warm_start, "allowed: 'primal_dual' or 'primal' in mode 'rti' "
                               "(each RTI step linearises at the previous solution)")
@@ -230,7 +232,7 @@ class MPC(Controller):
         self.rti_hessian = rti_hessian
         self.rti_fallback = bool(rti_fallback)
         self.rti_qp_solver = rti_qp_solver
-        self.rti_codegen = rti_codegen
+        self.codegen = resolve_codegen(codegen)
         if not isinstance(replan_fallback, bool):
             raise ConfigError("replan_fallback", replan_fallback, "allowed: true or false")
         self.replan_fallback = replan_fallback
@@ -238,6 +240,7 @@ class MPC(Controller):
             control_interval=control_interval, control=control, feedforward=feedforward,
             degree=degree, scheme=scheme, terminal="free",
             tol=tol, max_iter=max_iter, warm_start=(warm_start == "primal_dual"), solver=solver,
+            codegen=self.codegen,
         )
         self.n_intervals = _intervals("prediction_horizon", prediction_horizon, control_interval)
         ratio = applied_horizon / control_interval
@@ -298,13 +301,13 @@ class MPC(Controller):
         self._model_problem = self._problem  # the belief's own problem (a subclass may plan on another)
         self._nx = self._problem.nx  # the plan's initial state: (x1, x2, z_1..z_n)
         self._rti = (rti_solver(self._problem, hessian=self.rti_hessian, fallback=self.rti_fallback,
-                                qp_solver=self.rti_qp_solver, codegen=self.rti_codegen)
+                                qp_solver=self.rti_qp_solver, codegen=self.codegen)
                      if self.mode == "rti" else None)
         # the reference at every collocation point of the run (and a horizon beyond), once per
         # reset and phase: a re-plan at sample k reads rows k//per .. k//per + K - 1 of the
         # table of phase k % per (re-plans on the mesh of t = 0: phase 0 only)
         self._n_mesh = -(-self._n // self._per) + self.n_intervals
-        self._ref_tables = {0: self._problem.reference_table(self._reference, self._n_mesh)}
+        self._ref_tables = {0: reference_table(self._problem, self._reference, self._n_mesh)}
         self._terminal_table = terminal_table(self._reference, self._n, dt, self.prediction_horizon)
         self._uff = feedforward_samples(self.transcription, self._reference, self._n, dt, model)
         self._table = np.zeros((self._n, 1))
@@ -443,8 +446,8 @@ class MPC(Controller):
         phase, j = k % self._per, k // self._per
         table = self._ref_tables.get(phase)
         if table is None:
-            table = self._ref_tables[phase] = self._problem.reference_table(
-                self._reference, self._n_mesh, offset=phase * self._dt)
+            table = self._ref_tables[phase] = reference_table(self._problem, self._reference, self._n_mesh,
+                                                              phase * self._dt)
         return table.window(j, self.n_intervals)
 
     def _terminal_reference(self, t: float) -> tuple[float, float]:
@@ -481,7 +484,8 @@ class MPC(Controller):
         and the tests' independent check of the warm-started fast solver against cold IPOPT.
         Returns the :class:`~graspsim.controllers.optimal.transcription.CollocationSolution`.
         """
-        opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver})
+        opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver,
+                                       "codegen": "off"})
         pr = problem(self._problem.tissue, self._problem.weights, self.n_intervals, opts, self._problem.model)
         a = self.recorded_problem(i)
         return pr.solve(a.pop("x0"), a.pop("ref"), **a)
@@ -535,7 +539,7 @@ class MPC(Controller):
             "mode": self.mode,
             "rti_hessian": self.rti_hessian if self.mode == "rti" else None,
             "rti_qp_solver": self.rti_qp_solver if self.mode == "rti" else None,
-            "rti_codegen": self.rti_codegen if self.mode == "rti" else None,
+            "codegen": self.codegen,
             "rti_fallbacks": sum(1 for s in self.solves if s.get("fallback")),
             "replan_fallbacks": sum(1 for s in self.solves if s.get("replan_fallback")),
             "transcription": asdict(self.transcription),
@@ -548,6 +552,17 @@ class MPC(Controller):
             "iterations_total": int(iters.sum()),
             "solves": list(self.solves),
         }
+
+
+@functools.lru_cache(maxsize=8)  # ~0.2 MB each at K = 100 over 20 s; a sweep meets one per task and belief
+def reference_table(problem, reference, n_mesh: int, offset: float = 0.0) -> ReferenceWindow:
+    """:meth:`CollocationProblem.reference_table` of the bound ``problem`` (one object per belief,
+    :func:`~graspsim.controllers.optimal.transcription.problem`), cached per process and read-only:
+    every run of a sweep on one task shares it (~9 ms a run)."""
+    table = problem.reference_table(reference, n_mesh, offset)
+    for a in table:
+        a.flags.writeable = False
+    return table
 
 
 @functools.lru_cache(maxsize=4)  # 3.2 MB each at 200,000 samples; a sweep meets one per task and belief

@@ -110,6 +110,7 @@ import numpy as np
 
 from graspsim import tissues
 from graspsim.controllers.feedback.feedforward import feedforward, feedforward_force, feedforward_table
+from graspsim.controllers.optimal.codegen import CODEGEN, compiled_all
 from graspsim.cost import stage_cost
 from graspsim.errors import ConfigError, SolverError, require_choice, require_positive
 from graspsim.params import CostWeights, TissueParams
@@ -155,6 +156,10 @@ class TranscriptionOptions:
     solver: str = "ipopt"
     """NLP solver: ``"ipopt"`` (MUMPS), ``"fatrop"`` (structure-exploiting interior point) or
     ``"sqp"`` (CasADi ``sqpmethod``, exact Hessian, ``qrqp`` QPs); see :func:`_nlpsol`."""
+    codegen: str = "off"
+    """How the solver evaluates the NLP's functions (objective, constraints, their derivatives):
+    ``"off"``, CasADi's virtual machine; ``"c"``, their generated C compiled once per structure and
+    machine (:mod:`graspsim.controllers.optimal.codegen`), the same numbers to the bit."""
 
     def __post_init__(self) -> None:
         require_positive("control_interval", self.control_interval)
@@ -169,6 +174,7 @@ class TranscriptionOptions:
         require_choice("solver", self.solver, SOLVERS)
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ConfigError("max_iter", self.max_iter, "allowed: an integer >= 1")
+        require_choice("codegen", self.codegen, CODEGEN)
 
 
 def collocation_coefficients(degree: int, scheme: str):
@@ -684,7 +690,25 @@ def _stage_structure(K: int, d: int, nu: int, ng: int, nx: int = 2) -> dict:
 
 
 def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, ng: int, nx: int = 2):
-    """The CasADi solver of ``nlp`` for ``options.solver`` (stage layout of :class:`CollocationProblem`)."""
+    """The CasADi solver of ``nlp`` for ``options.solver`` (stage layout of :class:`CollocationProblem`).
+
+    With ``options.codegen == "c"`` the solver is built twice: once to name the functions it
+    evaluates (``nlp_f``, ``nlp_g``, their derivatives), which are then compiled, and again with
+    them in its function cache (CasADi's ``cache`` option), where it finds them instead of
+    building its own. The solver is the same; only the functions' evaluation is machine code.
+    """
+    solver = _nlpsol_vm(nlp, options, K, d, nu, ng, nx)
+    if options.codegen == "off":
+        return solver
+    names = solver.get_function()
+    fns = compiled_all([solver.get_function(n) for n in names], option="codegen")
+    return _nlpsol_vm(nlp, options, K, d, nu, ng, nx, cache=dict(zip(names, fns)))
+
+
+def _nlpsol_vm(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, ng: int, nx: int = 2,
+               cache: dict | None = None):
+    """:func:`_nlpsol`'s solver, its functions in CasADi's virtual machine but those of ``cache``."""
+    extra = {"cache": cache} if cache else {}
     tol, max_iter = options.tol, options.max_iter
     if options.solver == "ipopt":
         ipopt = {"print_level": 0, "tol": tol, "max_iter": max_iter, "sb": "yes",
@@ -694,19 +718,20 @@ def _nlpsol(nlp: dict, options: TranscriptionOptions, K: int, d: int, nu: int, n
                           "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6})
         # calc_lam_p off (as fatrop's): nothing reads the parameters' multipliers, and their gradient
         # is NaN where a model's force is not differentiable in its values (0^n ln 0 at contact)
-        return ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "calc_lam_p": False})
+        return ca.nlpsol("colloc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "calc_lam_p": False,
+                                                  **extra})
     if options.solver == "fatrop":
         fatrop = {"print_level": 0, "tolerance": tol, "max_iter": max_iter}
         if options.warm_start:
             fatrop.update({"mu_init": 1e-6})
         opts = {"structure_detection": "manual", **_stage_structure(K, d, nu, ng, nx), "equality": [True] * ng,
-                "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False}
+                "fatrop": fatrop, "print_time": False, "expand": True, "calc_lam_p": False, **extra}
         return ca.nlpsol("colloc", "fatrop", nlp, opts)
     opts = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": max_iter, "calc_lam_p": False,
             "tol_pr": tol, "tol_du": tol, "print_header": False, "print_iteration": False,
             "print_status": False, "print_time": False,
             "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
-                              "error_on_fail": False}}
+                              "error_on_fail": False}, **extra}
     return ca.nlpsol("colloc", "sqpmethod", nlp, opts)
 
 

@@ -48,8 +48,8 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     out.update(learning_runs(scenario, repeats=repeats))
     out.update(adaptive_runs(scenario, repeats=repeats))
     out.update(batch_rates(scenario, n_seeds=4 if quick else 20))
-    out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01))
-    # the quick check runs the virtual machine: compiling the step's C (~40 s) is for the figures
+    # the quick check runs the virtual machine: compiling the solvers' C (~20-40 s each) is for the figures
+    out.update(mpc_solves(scenario, applied_horizon=0.1 if quick else 0.01, codegen="off" if quick else None))
     out.update(mpc_rti_solves(scenario, check_every=20 if quick else 100, n_variant_steps=20 if quick else 200,
                               codegen="off" if quick else None))
     out.update(mpc_learning_solves(scenario, adaptive_horizon=0.1 if quick else 0.01,

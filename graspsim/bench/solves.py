@@ -77,7 +77,8 @@ def _checked(mpc, solves, every: int) -> list[int]:
     stride = max(1, round(len(kept) * max(1, every) / max(1, len(wanted))))
     return kept[::stride]
 
-def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every: int = 10) -> dict[str, Any]:
+def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every: int = 10,
+               codegen: str | None = None) -> dict[str, Any]:
     """MPC (t_p = 1 s) re-planning every ``applied_horizon``: per-solve times, warm and cold, and the run's wall time.
 
     The warm figures are the run's own solves (MPC's default solver, warm-started). The cold
@@ -85,18 +86,36 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
     terminal data) with IPOPT from the reference guess (:meth:`graspsim.controllers.mpc.nominal.MPC.resolve`);
     ``cost_rel_diff`` is the largest |J_warm - J_ipopt| / |J_ipopt| over them and
     ``plan_max_abs_diff_N`` the largest difference of their planned forces.
+
+    ``codegen``: the NLP's functions as compiled C (``"c"``, MPC's ``codegen``) or in CasADi's
+    virtual machine (``"off"``); None: ``"c"`` where there is a C compiler. With ``"c"`` the same run
+    is timed in the virtual machine too (``mpc_solve_ms_vm``, ``mpc_10ms_run_wall_s_vm``), and
+    ``codegen_same_J`` says whether the two runs' J are the same number.
     """
+    if codegen is None:
+        codegen = "c" if compiler() else "off"
     sc = scenario.with_noise(5.0, 5.0, seed=0)
-    warm = make("mpc", applied_horizon=applied_horizon)
-    warm.reset(sc)  # builds (and caches) the solvers outside the timed run, as a real-time loop would
+    out = _mpc_solves(sc, applied_horizon, cold_every, codegen)
+    if codegen == "c":
+        vm = _mpc_solves(sc, applied_horizon, 0, "off")
+        out["mpc_solve_ms_vm"] = {k: vm["mpc_solve_ms"][k] for k in ("median", "p99", "n_solves")}
+        out["mpc_10ms_run_wall_s_vm"] = vm["mpc_10ms_run_wall_s"]
+        out["codegen_same_J"] = vm["J"] == out["J"]
+    del out["J"]
+    return out
+
+
+def _mpc_solves(sc: Scenario, applied_horizon: float, cold_every: int, codegen: str) -> dict[str, Any]:
+    warm = make("mpc", applied_horizon=applied_horizon, codegen=codegen)
+    warm.reset(sc)  # builds (and caches, compiles) the solvers outside the timed run, as a real-time loop would
     t0 = time.perf_counter()
     try:
-        run(warm, sc, backend="ode")
+        r = run(warm, sc, backend="ode")
     except Exception as exc:
         raise BenchFailed(f"mpc with applied_horizon={applied_horizon:g} s", f"{type(exc).__name__}: {exc}") from exc
     wall = time.perf_counter() - t0
     walls = np.array([s["wall_time"] for s in warm.solves if s.get("warm")]) * 1e3
-    picked = _checked(warm, range(len(warm.solves)), cold_every)
+    picked = _checked(warm, range(len(warm.solves)), cold_every) if cold_every else []
     cold_walls, rel, du = [], [], []
     for i in picked:
         ref = warm.resolve(i, solver="ipopt")
@@ -113,17 +132,20 @@ def mpc_solves(scenario: Scenario, *, applied_horizon: float = 0.01, cold_every:
             "n_solves": len(warm.solves),
             "n_cold": len(cold_walls),
             "solver": warm.transcription.solver,
+            "codegen": codegen,
         },
         "mpc_10ms_run_wall_s": wall,
         "mpc_applied_horizon_s": applied_horizon,
+        "J": r.cost.total,
     }
+
 
 def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_every: int = 100,
                    n_variant_steps: int = 200, codegen: str | None = None) -> dict[str, Any]:
     """RTI MPC (``mpc_rti``: t_p = 1 s, one condensed QP per re-plan) re-planning every ``applied_horizon``
     over the whole run at 5 %/5 % noise: per-solve times and the run's wall time.
 
-    ``codegen``: the step's functions as compiled C (``"c"``, ``rti_codegen``) or in CasADi's
+    ``codegen``: the step's functions as compiled C (``"c"``, MPC's ``codegen``) or in CasADi's
     virtual machine (``"off"``); None: ``"c"`` where there is a C compiler. The library is
     compiled (or loaded from the cache) in the controller's reset, outside the timed run.
 
@@ -146,7 +168,7 @@ def mpc_rti_solves(scenario: Scenario, *, applied_horizon: float = 0.001, check_
     sc = scenario.with_noise(5.0, 5.0, seed=0)
     if codegen is None:
         codegen = "c" if compiler() else "off"
-    c = make("mpc_rti", applied_horizon=applied_horizon, rti_codegen=codegen)
+    c = make("mpc_rti", applied_horizon=applied_horizon, codegen=codegen)
     c.reset(sc)  # builds (and caches) the NLP, the cold solver and the RTI's QP outside the timed run
     t0, c0 = time.perf_counter(), time.process_time()
     r = run(c, sc, backend="ode")

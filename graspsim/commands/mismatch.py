@@ -49,7 +49,7 @@ def add_parser(sub):
                    help="input noise std in %% of the peak force, one level (default 5)")
     p.add_argument("--output-noise", dest="noise_out", type=one_value(NOISE_LEVELS), default=5.0, metavar="LEVEL",
                    help="output noise std in %% of the (true) max position, one level (default 5)")
-    add_sweep_options(p, default_out="out/mismatch", default_seeds=10)
+    add_sweep_options(p, default_out="out/mismatch", default_seeds=10, default_codegen="off")
     add_scenario_options(p)
     return p
 

@@ -8,7 +8,9 @@ the store holds already, and a rough time from the cost model that sizes the tas
 
 from __future__ import annotations
 
+import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from graspsim.commands.argtypes import natural, positive_float, positive_int
@@ -25,9 +27,21 @@ def add_max_runs_option(p) -> None:
                    help=f"refuse a sweep of more runs than this, before any work (default {DEFAULT_MAX_RUNS})")
 
 
-def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
+CODEGEN_HELP = {
+    "auto": "auto: where a C compiler is found, MPC's solvers evaluate their CasADi functions as compiled C, "
+            "built once per machine (~20-30 s the first time) and cached; the same numbers, each solve "
+            "faster. off: CasADi's virtual machine; c: compiled, or an error without a compiler",
+    "off": "off: MPC's solvers evaluate their CasADi functions in CasADi's virtual machine. Not auto here: "
+           "each tissue cell is a new problem structure (rho of Eq. 25 follows the truth), which would be "
+           "compiled again; c or auto: compiled C where a compiler is found (the same numbers)",
+}
+"""--codegen's help by its default: ``"auto"`` for sweeps over noise at one tissue, whose MPC runs share
+one problem structure; ``"off"`` for ``mismatch``, whose every cell is a new one."""
+
+
+def add_sweep_options(p, *, default_out: str, default_seeds: int, default_codegen: str = "auto") -> None:
     """--controllers, --seeds, --seed, --backend, --out, --workers, --scheduler, --seeds-per-task,
-    --max-runs, --no-progress."""
+    --codegen, --max-runs, --no-progress."""
     p.add_argument("--controllers", metavar="SPECS",
                    help="comma-separated controller specs (default: " + ",".join(DEFAULT_CONTROLLERS)
                    + "); a variant takes options after @: mpc@applied_horizon=0.01@prediction_horizon=2, "
@@ -44,6 +58,10 @@ def add_sweep_options(p, *, default_out: str, default_seeds: int) -> None:
                                        'needs pip install "graspsim[dask]")')
     p.add_argument("--seeds-per-task", type=positive_int,
                    help="seeds per task (default: sized to about 3 s of work per task)")
+    from graspsim.controllers.optimal.codegen import SETTINGS
+
+    p.add_argument("--codegen", choices=SETTINGS, default=default_codegen,
+                   help=f"{CODEGEN_HELP[default_codegen]} (default {default_codegen})")
     add_time_limit_option(p)
     add_max_runs_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -158,12 +176,37 @@ def run_sweep(args, plans, config: dict, description: str):
     return (report, [table per plan])."""
     from dataclasses import replace
 
-    from graspsim.experiments.plan import estimated_seconds
-    from graspsim.experiments.sweep import execute, table
-
     plans = [replace(p, time_limit=args.time_limit) if getattr(args, "time_limit", None) else p for p in plans]
     keys = {k for p in plans for k in p.keys()}
     check_size(len(keys), args)
+    with codegen_setting(getattr(args, "codegen", None)):
+        return _run_sweep(args, plans, keys, config, description)
+
+
+@contextmanager
+def codegen_setting(value: str | None):
+    """``$GRASPSIM_CODEGEN`` = ``value`` within the block, for this process and the workers it starts
+    (:data:`graspsim.controllers.optimal.codegen.ENV`), then as it was; None leaves it alone."""
+    from graspsim.controllers.optimal.codegen import ENV
+
+    if value is None:
+        yield
+        return
+    old = os.environ.get(ENV)
+    os.environ[ENV] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = old
+
+
+def _run_sweep(args, plans, keys, config: dict, description: str):
+    from graspsim.experiments.plan import estimated_seconds
+    from graspsim.experiments.sweep import execute, table
+
     store = open_sweep(args, config)
     try:
         executor = executor_from_args(args)
