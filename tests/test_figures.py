@@ -100,7 +100,7 @@ def test_mpc_study_figure_shows_the_results_file(tmp_path, saved, capsys):
     out = tmp_path / "mpc"
     assert main(["mpc-study", "--prediction-horizons", "0.5", "--applied-horizons", "0.1,0.5", "--conditions",
                  "none,input", "--seeds", "2", "--reference", "", "--workers", "1", "--out", str(out),
-                 "--no-progress", *SHORT]) == 0
+                 "--no-progress", "--codegen", "off", *SHORT]) == 0  # the same numbers; no compile here
     capsys.readouterr()
     info = json.loads((out / "results.json").read_text())
     for conv in ("measured", "true"):

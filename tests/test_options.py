@@ -335,7 +335,8 @@ def test_mpc_study_records_shared_options_and_the_reference_label(tmp_path):
     out = tmp_path / "m"
     proc = _cli(["mpc-study", "--prediction-horizons", "0.5", "--applied-horizons", "0.5", "--conditions", "none",
                  "--seeds", "1", "--reference", "fldb@label=deadbeat@settling_time=0.2", "--set",
-                 "estimator=measurement", "--workers", "1", "--no-progress", "--out", str(out), *SHORT_ARGS],
+                 "estimator=measurement", "--workers", "1", "--no-progress", "--codegen", "off", "--out", str(out),
+                 *SHORT_ARGS],
                 cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     res = json.loads((out / "results.json").read_text())

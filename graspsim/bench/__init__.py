@@ -61,7 +61,9 @@ def bench(*, quick: bool = False, skip_commands: bool = False) -> dict[str, Any]
     else:
         with tempfile.TemporaryDirectory() as tmp:
             if quick:
-                rep = ["reproduce", "--seeds", "1", "--t-final", "12", "--out", str(Path(tmp) / "rep")]
+                # the check's reproduce in CasADi's virtual machine: compiling MPC's C is for the figures
+                rep = ["reproduce", "--seeds", "1", "--t-final", "12", "--codegen", "off",
+                       "--out", str(Path(tmp) / "rep")]
                 mp = ["map", "--input-noise", "0:5:2", "--output-noise", "0:5:2", "--seeds", "2",
                       "--controllers", "feedforward,fldb", "--t-final", "12", "--out", str(Path(tmp) / "map")]
                 mm = ["mismatch", "--alpha-scale", "0.5:2:2", "--beta-scale", "1", "--seeds", "2",
