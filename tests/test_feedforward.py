@@ -130,14 +130,12 @@ def test_mpc_reference_table_is_shared_read_only_and_equal_to_a_fresh_one():
     """MPC's reference at every collocation point of the run is computed once per process for a
     belief and task: a second run reads the very same read-only arrays, equal to the table computed
     from scratch (tolerance 0), and their two runs give the same J."""
-    from graspsim.controllers.mpc.nominal import reference_table
-
     sc = Scenario(reference_spec=SHORT_REFERENCE, conventions=Conventions(sample_period=1e-3)).with_noise(
         5.0, 5.0, seed=2)
     a, b = make("mpc", applied_horizon=0.1), make("mpc", applied_horizon=0.1)
     ra, rb = run(a, sc), run(b, sc)
     assert a._ref_tables[0] is b._ref_tables[0] and ra.cost.total == rb.cost.total
-    table = reference_table(a._problem, sc.belief_reference, a._n_mesh)
+    table = a._problem.shared_reference_table(sc.belief_reference, a._n_mesh)
     fresh = a._problem.reference_table(sc.belief_reference, a._n_mesh)
     for cached, new in zip(table, fresh):
         assert not cached.flags.writeable

@@ -120,3 +120,23 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
     _, err = other.communicate(timeout=60)
     assert other.returncode == 2
     assert "--out" in err.decode() and "another configuration" in err.decode()
+
+
+def test_a_plans_keys_are_the_run_keys_of_each_runs_own_scenario():
+    """The plan computes each (cell, seed)'s scenario dict once for all its controllers; every key
+    must still be run_key of that run's own ``with_noise(...).as_dict()`` (with the task tag), and
+    two controllers in one cell must differ by their key."""
+    from graspsim.experiments.plan import SweepPlan, code_version
+    from graspsim.experiments.specs import ControllerSpec
+    from graspsim.presets import Scenario
+
+    specs = (ControllerSpec("pid"), ControllerSpec.of("fldb", settling_time=0.05))
+    plan = SweepPlan(controllers=specs, scenario=Scenario(), cells=((0.0, 5.0), (2.5, 0.0)), seeds=(0, 3),
+                     tag=(("task", "t1"),))
+    keys = set()
+    for spec, cell, seed, key in plan.runs():
+        scenario = {**Scenario().with_noise(cell[0], cell[1], seed).as_dict(), "task": {"task": "t1"}}
+        assert key == run_key(scenario=scenario, controller=spec.identity(), backend="ode", plant_options={},
+                              version=code_version())
+        keys.add(key)
+    assert len(keys) == 2 * 2 * 2

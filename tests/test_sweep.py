@@ -362,3 +362,22 @@ def test_the_scheduler_without_the_dask_extra_names_it(monkeypatch):
     with pytest.raises(ConfigError) as exc:
         DaskExecutor("tcp://127.0.0.1:8786")
     assert exc.value.field == "--scheduler" and 'pip install "graspsim[dask]"' in exc.value.allowed
+
+
+def test_workers_get_their_share_of_blas_threads_and_a_users_setting_is_kept(monkeypatch):
+    """Worker processes start with cpu_count // workers BLAS threads (as loky's do); a variable the
+    user set stays as set, and the parent's environment is as it was after the pool."""
+    import os
+
+    from graspsim.experiments import executors
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    monkeypatch.setattr(executors.os, "cpu_count", lambda: 4)
+    with executors.worker_threads(2):
+        assert (os.environ["OPENBLAS_NUM_THREADS"], os.environ["MKL_NUM_THREADS"]) == ("2", "2")
+        assert os.environ["OMP_NUM_THREADS"] == "3"
+    with executors.worker_threads(8):
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"

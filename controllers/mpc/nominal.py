@@ -307,7 +307,7 @@ class MPC(Controller):
         # reset and phase: a re-plan at sample k reads rows k//per .. k//per + K - 1 of the
         # table of phase k % per (re-plans on the mesh of t = 0: phase 0 only)
         self._n_mesh = -(-self._n // self._per) + self.n_intervals
-        self._ref_tables = {0: reference_table(self._problem, self._reference, self._n_mesh)}
+        self._ref_tables = {0: self._problem.shared_reference_table(self._reference, self._n_mesh)}
         self._terminal_table = terminal_table(self._reference, self._n, dt, self.prediction_horizon)
         self._uff = feedforward_samples(self.transcription, self._reference, self._n, dt, model)
         self._table = np.zeros((self._n, 1))
@@ -446,8 +446,8 @@ class MPC(Controller):
         phase, j = k % self._per, k // self._per
         table = self._ref_tables.get(phase)
         if table is None:
-            table = self._ref_tables[phase] = reference_table(self._problem, self._reference, self._n_mesh,
-                                                              phase * self._dt)
+            table = self._ref_tables[phase] = self._problem.shared_reference_table(
+                self._reference, self._n_mesh, phase * self._dt)
         return table.window(j, self.n_intervals)
 
     def _terminal_reference(self, t: float) -> tuple[float, float]:
@@ -552,17 +552,6 @@ class MPC(Controller):
             "iterations_total": int(iters.sum()),
             "solves": list(self.solves),
         }
-
-
-@functools.lru_cache(maxsize=8)  # ~0.2 MB each at K = 100 over 20 s; a sweep meets one per task and belief
-def reference_table(problem, reference, n_mesh: int, offset: float = 0.0) -> ReferenceWindow:
-    """:meth:`CollocationProblem.reference_table` of the bound ``problem`` (one object per belief,
-    :func:`~graspsim.controllers.optimal.transcription.problem`), cached per process and read-only:
-    every run of a sweep on one task shares it (~9 ms a run)."""
-    table = problem.reference_table(reference, n_mesh, offset)
-    for a in table:
-        a.flags.writeable = False
-    return table
 
 
 @functools.lru_cache(maxsize=4)  # 3.2 MB each at 200,000 samples; a sweep meets one per task and belief

@@ -122,6 +122,9 @@ SCHEMES = ("radau", "legendre")
 CONTROLS = ("collocation", "hold")
 SOLVERS = ("ipopt", "fatrop", "sqp")
 TERMINALS = ("fixed", "free")
+SHARED_TABLES = 8
+"""Reference tables a bound problem keeps (:meth:`CollocationProblem.shared_reference_table`): a
+re-plan inside the mesh interval needs one per phase."""
 NREF = 4
 """Reference values per collocation point before the model's internal states: x1r [m], x2r [m/s],
 u_r [N] (Eq. 5), u_ff [N] (Eq. 1); then z_r1..z_rn (the model's units, N for QLV)."""
@@ -447,6 +450,7 @@ class CollocationProblem:
         # (an internal state is a force memory in N, as qlv's; a model whose states are not forces
         # still gets O(1) scaled values as long as they stay within ~the actuator's force range)
         self.S = np.r_[tissue.max_position, tissue.max_velocity, np.full(self.n_internal, tissue.peak_force)]
+        self._tables: dict = {}  # shared_reference_table's, of these values (a bound copy starts its own)
 
     def check_model(self) -> None:
         """:func:`check_model` of the bound belief."""
@@ -503,6 +507,21 @@ class CollocationProblem:
             _reference_at(reference, offset + (k[:-1, None] + self.tau[None, 1:]) * self.h, self.model),
             _reference_at(reference, offset + k * self.h, self.model),
         )
+
+    def shared_reference_table(self, reference: Reference, n_mesh: int, offset: float = 0.0) -> ReferenceWindow:
+        """:meth:`reference_table`, computed once for this bound belief and read-only: every run of a
+        sweep on one task shares it (~9 ms a run at K = 100 over 20 s). The last
+        :data:`SHARED_TABLES` are kept, and go with the problem."""
+        key = (reference, int(n_mesh), float(offset))
+        table = self._tables.get(key)
+        if table is None:
+            table = self.reference_table(reference, n_mesh, offset)
+            for a in table:
+                a.flags.writeable = False
+            if len(self._tables) >= SHARED_TABLES:
+                self._tables.pop(next(iter(self._tables)))
+            self._tables[key] = table
+        return table
 
     def state_at(self, sol: CollocationSolution, t: float) -> np.ndarray:
         """The planned state (nx,) of ``sol`` at time ``t`` [s]: the collocation polynomial of its interval.

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
 
 from graspsim.errors import ConfigError
@@ -43,39 +44,61 @@ class LocalExecutor:
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
         ctx = multiprocessing.get_context("spawn")
-        # every worker exits with this process, even if it is killed (SIGKILL runs no finally)
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
-                                   initializer=worker_init, initargs=(os.getpid(), init))
-        finished_all = False
-        on_term = interrupt_on_sigterm()
-        try:
-            # Keep a bounded number of tasks in flight: memory stays flat however large the sweep.
-            pending = iter(tasks)
-            running = set()
-            for t in pending:
-                running.add(pool.submit(fn, t))
-                if len(running) >= 4 * self.workers:
-                    break
-            while running:
-                finished, running = wait(running, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    for t in pending:
-                        running.add(pool.submit(fn, t))
+        with worker_threads(self.workers):  # the workers' environment, while they start and run
+            # every worker exits with this process, even if it is killed (SIGKILL runs no finally)
+            pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
+                                       initializer=worker_init, initargs=(os.getpid(), init))
+            finished_all = False
+            on_term = interrupt_on_sigterm()
+            try:
+                # Keep a bounded number of tasks in flight: memory stays flat however large the sweep.
+                pending = iter(tasks)
+                running = set()
+                for t in pending:
+                    running.add(pool.submit(fn, t))
+                    if len(running) >= 4 * self.workers:
                         break
-                    yield f.result()
-            finished_all = True
-        finally:
-            # Done: wait for the idle workers to exit, so that their memory is given back before
-            # the caller goes on (reproduce re-runs traces in this process). Interrupted: do not
-            # wait, and stop the workers' running tasks (their records are lost, the finished kept).
-            if not finished_all:
-                for proc in multiprocessing.active_children():
-                    proc.terminate()
-            pool.shutdown(wait=finished_all, cancel_futures=not finished_all)
-            on_term()
+                while running:
+                    finished, running = wait(running, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        for t in pending:
+                            running.add(pool.submit(fn, t))
+                            break
+                        yield f.result()
+                finished_all = True
+            finally:
+                # Done: wait for the idle workers to exit, so that their memory is given back before
+                # the caller goes on (reproduce re-runs traces in this process). Interrupted: do not
+                # wait, and stop the workers' running tasks (their records are lost, the finished kept).
+                if not finished_all:
+                    for proc in multiprocessing.active_children():
+                        proc.terminate()
+                pool.shutdown(wait=finished_all, cancel_futures=not finished_all)
+                on_term()
 
     def close(self) -> None:
         pass
+
+
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""The thread pools of the BLAS a worker's numpy and scipy load (OpenBLAS, OpenMP, MKL)."""
+
+
+@contextmanager
+def worker_threads(workers: int):
+    """Each worker process started within the block gets ``cpu_count // workers`` (>= 1) BLAS threads,
+    as loky's workers do: the workers already use every core, and an OpenBLAS thread pool of its own
+    spins between calls (measured: an OLOPT run's 21 ms of work cost 41 ms of CPU with two threads,
+    21 ms with one; the same numbers). A variable the user set is left as it is."""
+    n = str(max(1, (os.cpu_count() or 1) // max(1, workers)))
+    set_here = [v for v in THREAD_VARIABLES if v not in os.environ]
+    for v in set_here:
+        os.environ[v] = n
+    try:
+        yield
+    finally:
+        for v in set_here:
+            os.environ.pop(v, None)
 
 
 def _distributed(address: str):

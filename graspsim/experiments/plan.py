@@ -117,6 +117,7 @@ class SweepPlan:
     tag: tuple[tuple[str, Any], ...] = ()
     """Extra identity of every run (a benchmark task's name and version), part of each key."""
     _keys: dict = field(default_factory=dict, compare=False, repr=False)
+    _scenarios: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         labels = [c.label for c in self.controllers]
@@ -165,8 +166,7 @@ class SweepPlan:
     def key(self, spec: ControllerSpec, cell: tuple[float, float], seed: int) -> str:
         k = (spec, cell, seed)
         if k not in self._keys:
-            sc = self.scenario.with_noise(cell[0], cell[1], seed)
-            scenario = sc.as_dict()
+            scenario = dict(self._scenario_dict(cell, seed))
             if self.tag:
                 scenario["task"] = dict(self.tag)
             if self.damage_threshold is not None:
@@ -179,6 +179,14 @@ class SweepPlan:
                 version=code_version(),
             )
         return self._keys[k]
+
+    def _scenario_dict(self, cell: tuple[float, float], seed: int) -> dict:
+        """``scenario.with_noise(*cell, seed).as_dict()``, once per (cell, seed): every controller's
+        run there shares it (the dict of a 200,000-sample task is ~0.3 ms, 4840 of them a map's 1.6 s)."""
+        d = self._scenarios.get((cell, seed))
+        if d is None:
+            d = self._scenarios[(cell, seed)] = self.scenario.with_noise(cell[0], cell[1], seed).as_dict()
+        return d
 
     def runs(self) -> Iterator[tuple[ControllerSpec, tuple[float, float], int, str]]:
         """Every (controller, cell, seed, key), in the table's order."""
