@@ -41,7 +41,7 @@ from the EKF estimate at 5 %/5 % noise (``graspsim.bench.mpc_solves``), 2 cores:
   conversion), the whole 2000-solve run in ~4-5 s; cold IPOPT ~4.3 ms. The
   plans equal cold IPOPT's to ~1e-10 (relative in J, and in N).
 * with the NLP's functions as compiled C (``codegen="c"``, compiled once per structure and
-  machine, :mod:`graspsim.controllers.optimal.codegen`): ~1.5 ms median against ~2.65 ms in
+  machine, :mod:`graspsim.controllers.optimal.codegen`): ~1.4-1.5 ms median against ~2.5-2.65 ms in
   CasADi's virtual machine, the same solves to the bit (measured here, 2 cores, 2000 solves).
 
 All solve the same NLP (one shared transcription); fatrop does IPOPT's iterations
