@@ -8,7 +8,6 @@ the store holds already, and a rough time from the cost model that sizes the tas
 
 from __future__ import annotations
 
-import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -188,19 +187,10 @@ def codegen_setting(value: str | None):
     """``$GRASPSIM_CODEGEN`` = ``value`` within the block, for this process and the workers it starts
     (:data:`graspsim.controllers.optimal.codegen.ENV`), then as it was; None leaves it alone."""
     from graspsim.controllers.optimal.codegen import ENV
+    from graspsim.environ import environ
 
-    if value is None:
+    with environ({} if value is None else {ENV: value}):
         yield
-        return
-    old = os.environ.get(ENV)
-    os.environ[ENV] = value
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(ENV, None)
-        else:
-            os.environ[ENV] = old
 
 
 def _run_sweep(args, plans, keys, config: dict, description: str):

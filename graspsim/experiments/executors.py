@@ -13,6 +13,7 @@ import os
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
 
+from graspsim.environ import environ
 from graspsim.errors import ConfigError
 from graspsim.experiments.plan import Task
 from graspsim.experiments.signals import interrupt_on_sigterm, worker_init
@@ -91,14 +92,8 @@ def worker_threads(workers: int):
     spins between calls (measured: an OLOPT run's 21 ms of work cost 41 ms of CPU with two threads,
     21 ms with one; the same numbers). A variable the user set is left as it is."""
     n = str(max(1, (os.cpu_count() or 1) // max(1, workers)))
-    set_here = [v for v in THREAD_VARIABLES if v not in os.environ]
-    for v in set_here:
-        os.environ[v] = n
-    try:
+    with environ({v: n for v in THREAD_VARIABLES if v not in os.environ}):
         yield
-    finally:
-        for v in set_here:
-            os.environ.pop(v, None)
 
 
 def _distributed(address: str):
