@@ -283,7 +283,9 @@ class ScenarioTree:
                                                     - C[((s - 1) * ns + k) * nu + j])
         self.nlp = {"x": W, "p": ca.vertcat(X0, *P, C), "f": f, "g": ca.vertcat(*rows)}
         self.initial_state_parameters = slice(0, nx)
-        self.solver = _nlpsol(self.nlp, replace(options, solver="ipopt"), K, d, nu, self.ng)
+        # the tree's NLP stays in CasADi's virtual machine whatever ``codegen`` says: its C would be about
+        # the scenarios' number times the nominal problem's ~3 MB (~20-30 s to compile); not tried
+        self.solver = _nlpsol(self.nlp, replace(options, solver="ipopt", codegen="off"), K, d, nu, self.ng)
         self.options = options
         self._sqp = None
 
