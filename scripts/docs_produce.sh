@@ -3,11 +3,13 @@
 # command that made it in command.txt beside it. Then `python scripts/docs_results.py` renders
 # them into docs/results/generated/ and the README's headline table.
 #
-#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [robustness] [robust-tree] [bench]
+#   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [robustness] [robust-tree]
+#                                [relaxation] [bench]
 #   (default: reproduce crosscheck)
 #
-# benchmark, learning, robustness, robust-tree and bench are opt-in: they take long (the full benchmark about
-# 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min; learning trains three policies, about 12 min, then scores them in the benchmark's store,
+# benchmark, learning, robustness, robust-tree, relaxation and bench are opt-in: they take long (the full benchmark
+# about 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min,
+# the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell); learning trains three policies, about 12 min, then scores them in the benchmark's store,
 # so run it after benchmark), and bench's times mean something only on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -72,6 +74,15 @@ for target in "${targets[@]}"; do
       mkdir -p docs/results/robust-tree
       cp out/robust-tree/results.json docs/results/robust-tree/
       echo "${cmd[*]}" > docs/results/robust-tree/command.txt
+      ;;
+    relaxation)
+      cmd=(graspsim mismatch --tissue qlv --tau-scale 0.1:10:7 --relaxation 0:0.8:7 --input-noise 5 --output-noise 5
+           --seeds 3 --controllers "mpc-adaptive@ekf.relaxation_basis=[0.1,1,10],mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]@model=truth,mpc-adaptive"
+           --codegen auto --max-runs 1000 --out out/relaxation)
+      "${cmd[@]}"
+      mkdir -p docs/results/relaxation
+      cp out/relaxation/results.json docs/results/relaxation/
+      echo "${cmd[*]}" > docs/results/relaxation/command.txt
       ;;
     sb3)
       # needs stable-baselines3 and PyTorch (examples/sb3/train_sb3.py); the built-ins' runs are reused

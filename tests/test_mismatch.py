@@ -477,6 +477,24 @@ def test_learning_goal_counts_by_hand():
     assert "mpc-adaptive@model=truth" not in g  # a twin is a baseline, not a learner
 
 
+def test_a_learner_without_its_own_twin_shares_an_equal_one():
+    """``mpc-adaptive`` and its memory variant have one twin (the same MPC, the same state EKF): the
+    plain learner is set against the memory learner's twin runs; ``fldb-adaptive``'s twin is
+    another controller, so it gets none (and falls back to its family's, if run)."""
+    text = ("mpc-adaptive@ekf.relaxation_basis=[0.1,1,10],mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]@model=truth,"
+            "mpc-adaptive,fldb-adaptive")
+    specs = [grammar.parse_spec(s) for s in grammar.split_specs(text)]
+    twin = "mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]@model=truth"
+    assert mismatch.shared_twins(specs) == {"mpc-adaptive": twin}
+    names = [s.label for s in specs]
+    cells = [{"alpha_scale": 1.0, "beta_scale": 1.0,
+              "mean": {names[0]: 1.02, twin: 1.0, "mpc-adaptive": 1.3, "fldb-adaptive": 2.0}}]
+    g = mismatch.learning_goal(cells, names, twins=mismatch.shared_twins(specs))
+    assert (g["mpc-adaptive"]["known"], g["mpc-adaptive"]["twin"]) == (twin, True)
+    assert g["mpc-adaptive"]["ratios"][0]["ratio"] == 1.3 and g[names[0]]["ratios"][0]["ratio"] == 1.02
+    assert "fldb-adaptive" not in g  # no twin of its own run, none shared, no fldb@model=truth
+
+
 def test_tiny_mismatch_map_reports_the_learning_goal(tmp_path, capsys):
     """fldb-adaptive beside fldb and fldb@model=truth on 2 x 1 cells: results.json's learning_measured
     equals the ratio of the cells' mean J, the report prints it, and the ratio figure is written."""

@@ -54,6 +54,9 @@ def test_at_model_truth_a_learner_runs_its_twin():
 
     assert settings(twin) == settings(fast)
     assert twin.transcription == fast.transcription
+    # the learner of memory has the same twin: the known law (a QLV truth's too) and the state EKF
+    memory = _spec("mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]@model=truth").make()
+    assert type(memory) is MPC and settings(memory) == settings(twin)
 
     rob = _spec("mpc-robust-adaptive@model=truth").make()
     assert type(rob) is RobustMPC and rob.estimator == "ekf" and rob.adapt is False
@@ -120,6 +123,24 @@ def test_no_learner_beats_its_twin(truth, noise):
     jl, jt = _paired("mpc-adaptive", sc_of)
     p = stats.ttest_rel(jl, jt, alternative="less").pvalue
     assert p >= 0.01, (truth, noise, jl / jt)
+
+
+MEMORY = "mpc-adaptive@ekf.relaxation_basis=[0.5,5]"
+"""The learner of memory on the QLV truth's own time constants: it can learn the truth exactly."""
+
+
+@pytest.mark.slow
+def test_the_memory_learner_does_not_beat_its_twin():
+    """The same property for ``mpc-adaptive`` learning a relaxation, on the QLV truth at 5 %/5 %:
+    its fractions start at 0 and are learned; the twin knows the QLV law and the internal states'
+    filter. (At 1 %/1 % and on the exponential truth the paired runs of the plain learner above
+    already cover the filter and the twin; this one adds the memory's plans.)"""
+    def sc_of(seed):
+        return Scenario(reference_spec=NFL_REFERENCE, **TRUTHS["qlv"]()).with_noise(5.0, 5.0, seed=seed)
+
+    jl, jt = _paired(MEMORY, sc_of)
+    p = stats.ttest_rel(jl, jt, alternative="less").pvalue
+    assert p >= 0.01, jl / jt
 
 
 @pytest.mark.slow

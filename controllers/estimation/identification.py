@@ -55,10 +55,21 @@ from graspsim.controllers.estimation.joint_ekf import (
 )
 from graspsim.controllers.estimation.joint_ekf import STATE as JOINT
 from graspsim.controllers.estimation.layout import HEAD_AT
+from graspsim.controllers.estimation.memory_ekf import KIND as KIND_MEMORY
+from graspsim.controllers.estimation.memory_ekf import (
+    memory_basis,
+    memory_correct,
+    memory_covariance,
+    memory_covariance_matrix,
+    memory_fractions,
+    memory_parameters,
+    memory_predict,
+    memory_sizes,
+)
 from graspsim.controllers.estimation.registry import ONLINE
 from graspsim.errors import require_choice
 
-__all__ = ["ESTIMATORS", "KIND_EKF", "KIND_RLS", "OnlineEstimator", "check_estimator", "estimate_report",
+__all__ = ["ESTIMATORS", "KIND_EKF", "KIND_MEMORY", "KIND_RLS", "OnlineEstimator", "check_estimator", "estimate_report",
            "estimator_arrays", "ident_correct", "ident_covariance", "ident_parameters", "ident_predict", "ident_state",
            "log_covariances", "replay", "settings_dict"]
 """The names this module defines; the estimators' settings and builders are re-exported from their modules."""
@@ -72,6 +83,8 @@ def ident_correct(ep, s, y1, y2):
     """Measurement update of the estimator ``kind`` with (y1 [m], y2 [m/s] or NaN)."""
     if ep[HEAD_AT.kind] == KIND_EKF:
         joint_ekf_correct(ep, s, y1, y2)
+    elif ep[HEAD_AT.kind] == KIND_MEMORY:
+        memory_correct(ep, s, y1, y2)
     else:
         rls_correct(ep, s, y1, y2)
 
@@ -81,6 +94,8 @@ def ident_predict(ep, s, u):
     """Time update of the estimator ``kind`` under the commanded force ``u`` [N] of this sample."""
     if ep[HEAD_AT.kind] == KIND_EKF:
         joint_ekf_predict(ep, s, u)
+    elif ep[HEAD_AT.kind] == KIND_MEMORY:
+        memory_predict(ep, s, u)
     else:
         rls_predict(ep, s, u)
 
@@ -90,14 +105,16 @@ def ident_parameters(ep, s):
     """The current estimate (alpha [N], beta [1/m], d [kg/s]); d is the model's when not estimated."""
     if ep[HEAD_AT.kind] == KIND_EKF:
         return joint_ekf_parameters(ep, s)
+    if ep[HEAD_AT.kind] == KIND_MEMORY:
+        return memory_parameters(ep, s)
     return s[RLS.alpha], s[RLS.beta], s[RLS.damping]
 
 
 @register_jitable
 def ident_state(ep, s, y1, y2):
     """The state (x1, x2) a controller should feed back: the EKF's x_hat_{k|k}, else the measurement."""
-    if ep[HEAD_AT.kind] == KIND_EKF:
-        return s[JOINT.z], s[JOINT.z + 1]
+    if ep[HEAD_AT.kind] == KIND_EKF or ep[HEAD_AT.kind] == KIND_MEMORY:
+        return s[0], s[1]
     return y1, y2
 
 
@@ -106,6 +123,8 @@ def ident_covariance(ep, s, out):
     """The covariance of (alpha, beta, d) into ``out`` (3, 3); zero rows for what is not estimated."""
     if ep[HEAD_AT.kind] == KIND_EKF:
         joint_ekf_covariance(ep, s, out)
+    elif ep[HEAD_AT.kind] == KIND_MEMORY:
+        memory_covariance(ep, s, out)
     else:
         out[0, 0] = s[RLS.c_aa]
         out[0, 1] = s[RLS.c_ab]
@@ -167,7 +186,10 @@ class OnlineEstimator:
 
     @property
     def log_covariance(self) -> np.ndarray:
-        """The EKF's covariance of the full state (x1, x2, ln alpha, ln beta [, ln d]), (n, n)."""
+        """The EKF's covariance of the full state (x1, x2, ln alpha, ln beta [, ln d]), (n, n); with
+        memory, of (x1, x2, g_1..g_n)."""
+        if self.params[HEAD_AT.kind] == KIND_MEMORY:
+            return memory_covariance_matrix(self.params, self.state)
         if self.params[HEAD_AT.kind] != KIND_EKF:
             raise ValueError("log_covariance is the joint EKF's; the RLS has no state covariance")
         n = 2 + int(self.params[HEAD_AT.n_params])
@@ -193,6 +215,13 @@ def estimate_report(params: np.ndarray, state: np.ndarray, name: str) -> dict:
         n = 2 + int(params[HEAD_AT.n_params])
         P = state[JOINT.P:JOINT.P + NMAX * NMAX].reshape(NMAX, NMAX)[:n, :n]
         out["log_sigma"] = {"alpha": float(math.sqrt(max(P[2, 2], 0.0))), "beta": float(math.sqrt(max(P[3, 3], 0.0)))}
+    elif params[HEAD_AT.kind] == KIND_MEMORY:
+        n, _, _ = memory_sizes(params)
+        P = memory_covariance_matrix(params, state)
+        out["log_sigma"] = {"alpha": 0.0, "beta": 0.0}  # the belief's, not estimated with memory
+        out["relaxation"] = {"tau": list(memory_basis(params)),
+                             "g": memory_fractions(params, state).tolist(),
+                             "sigma_g": [float(math.sqrt(max(P[2 + i, 2 + i], 0.0))) for i in range(n)]}
     return out
 
 

@@ -39,6 +39,7 @@ from numba.extending import register_jitable
 from graspsim.controllers.estimation.common import noise_levels, require_pd
 from graspsim.controllers.estimation.kalman import scalar_update
 from graspsim.controllers.estimation.layout import EstimatorHead, layout
+from graspsim.controllers.estimation.memory_ekf import check_basis, memory_ekf_params
 from graspsim.controllers.estimation.state_ekf import EKFSettings
 from graspsim.errors import ConfigError, require_nonnegative, require_positive
 from graspsim.integrator import rk4_step
@@ -282,6 +283,18 @@ class JointEKFSettings:
     0.7 in ln: a factor 2 is one sigma, the 1/3..3 mismatch grid within 1.6 sigma)."""
     initial_covariance: tuple[float, ...] | None = None
     """The prior covariance of the log-parameters (2x2, or 3x3 with d), row-major; None: from initial_std."""
+    relaxation_basis: tuple[float, ...] = ()
+    """The time constants tau_i [s] of a Prony relaxation whose fractions g_i are learned instead of
+    alpha, beta (the joint EKF with memory, :mod:`graspsim.controllers.estimation.memory_ekf`), e.g.
+    (0.1, 1, 10); empty (the default): the exponential law's alpha, beta, no memory."""
+    relaxation_initial_std: float = 0.1
+    """Prior std of each g_i (the prior mean is 0: no relaxation, the exponential belief). It
+    matters little: the first time a fraction meets g_i >= 0 it is conditioned on it and its
+    variance collapses (measured: 0.1 and 0.3 learn the same fractions to 3 decimals)."""
+    relaxation_walk_std: float = 0.01
+    """Random-walk std of each g_i in [1/sqrt(s)]."""
+    relaxation_max: float = 0.95
+    """The most relaxation believed: sum g_i <= this (< 1: some force always stays)."""
     learn: bool = True
     """False: learning off, the parameters' prior covariance and random walk are zero, so the
     parameters stay at the model's and the filter is the state EKF of
@@ -306,6 +319,15 @@ class JointEKFSettings:
                                   "allowed: a finite number > 0 (the initial covariance must be positive definite)")
         if self.initial_covariance is not None:
             require_pd("ekf.initial_covariance", self.initial_covariance, self.n_parameters)
+        object.__setattr__(self, "relaxation_basis", check_basis(self.relaxation_basis))
+        require_nonnegative("ekf.relaxation_initial_std", self.relaxation_initial_std)
+        require_nonnegative("ekf.relaxation_walk_std", self.relaxation_walk_std)
+        if not (isinstance(self.relaxation_max, (int, float)) and 0.0 < self.relaxation_max < 1.0):
+            raise ConfigError("ekf.relaxation_max", self.relaxation_max, "allowed: a number in (0, 1)")
+        if self.relaxation_basis and (self.estimate_damping or self.initial_covariance is not None):
+            raise ConfigError("ekf.relaxation_basis", list(self.relaxation_basis),
+                              "allowed: () with estimate_damping or initial_covariance (the joint EKF "
+                              "with memory learns the fractions; alpha, beta and d are the model's)")
 
     @property
     def n_parameters(self) -> int:
@@ -320,8 +342,12 @@ class JointEKFSettings:
 
 
 def joint_ekf_params(scenario, settings: JointEKFSettings = JointEKFSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """(params, initial state) of the joint EKF for ``scenario`` (:class:`JointEKFParams`, :data:`STATE`)."""
+    """(params, initial state) of the joint EKF for ``scenario`` (:class:`JointEKFParams`, :data:`STATE`),
+    or of the joint EKF with memory when ``settings.relaxation_basis`` is set
+    (:func:`~graspsim.controllers.estimation.memory_ekf.memory_ekf_params`)."""
     st = settings
+    if st.relaxation_basis:
+        return memory_ekf_params(scenario, st)
     sw0, sp0, sv0 = noise_levels(scenario)
     sw = max(st.input_std if st.input_std is not None else sw0, st.min_input_std)
     sp = max(st.position_std if st.position_std is not None else sp0, st.min_position_std)

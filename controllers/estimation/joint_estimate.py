@@ -22,11 +22,13 @@ import numpy as np
 from graspsim.controllers.core import laws
 from graspsim.controllers.core.lawparams import EstimatorParams
 from graspsim.controllers.estimation.identification import (
+    KIND_MEMORY,
     JointEKFSettings,
     estimate_report,
     ident_correct,
     joint_ekf_params,
 )
+from graspsim.controllers.estimation.memory_ekf import memory_plant_state
 
 
 class JointEKFEstimate:
@@ -53,8 +55,9 @@ class JointEKFEstimate:
         return s
 
     def _joint_estimate(self, y) -> np.ndarray:
-        """x_hat_{c|c} = (x1, x2), the plan's initial state."""
-        return self._corrected(y)[:2].copy()
+        """x_hat_{c|c} = (x1, x2), the plan's initial state; with memory (x1, x2, zeta_1..zeta_n)."""
+        s = self._corrected(y)
+        return memory_plant_state(self._params, s) if self._params[0] == KIND_MEMORY else s[:2].copy()
 
     def _joint_act(self, k, y) -> float:
         return laws.table_ident_law(self._params, self._state, self._table[k], float(y[0]), float(y[1]))

@@ -75,6 +75,10 @@ class AdaptiveFLDB(Controller):
         for name, value, cls in records:
             if not isinstance(value, cls):
                 raise ConfigError(name, value, f"allowed: a {cls.__name__}")
+        if ekf.relaxation_basis:
+            raise ConfigError("ekf.relaxation_basis", list(ekf.relaxation_basis),
+                              "allowed: () for fldb-adaptive (Eq. 8 inverts the exponential law; "
+                              "mpc-adaptive learns a relaxation)")
         require_choice("state_feedback", state_feedback, STATE_FEEDBACK)
         if state_feedback == "estimate" and estimator != "joint_ekf":
             raise ConfigError("state_feedback", state_feedback,

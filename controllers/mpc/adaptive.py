@@ -18,6 +18,16 @@ returns the problem of the same structure bound to the new values (no rebuild, w
 transcription carries the values as NLP parameters; otherwise one build per distinct model,
 cached). The filter starts at the belief, so the first plan is ``mpc``'s.
 
+**Memory** (``ekf.relaxation_basis``, e.g. ``mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]``): the
+plans are on Fung's QLV (:mod:`graspsim.tissues.qlv`) with the basis' time constants, the filter
+is the joint EKF with memory (:mod:`graspsim.controllers.estimation.memory_ekf`), which learns the
+fractions g_i instead of alpha, beta, and each plan is on the belief's alpha, beta and the
+filter's g_c, from its x_hat_{c|c} = (x1, x2, zeta_1..zeta_n). Its reference windows start the
+internal states at the filter's estimate
+(:class:`~graspsim.controllers.mpc.model_windows.MemoryTables`). The first plan is on
+the belief with no relaxation (g = 0: the exponential law). Re-plans are on the mesh
+(``applied_horizon`` a whole multiple of ``control_interval``).
+
 ``adapt=False`` keeps the belief's model in every plan (the joint EKF then only gives x0): the
 control experiment that isolates what adaptation buys.
 """
@@ -32,12 +42,14 @@ import numpy as np
 from graspsim.controllers.core.base import register
 from graspsim.controllers.estimation.identification import JointEKFSettings, ident_parameters, joint_ekf_params
 from graspsim.controllers.estimation.joint_estimate import JointEKFEstimate
+from graspsim.controllers.estimation.memory_ekf import memory_fractions, memory_plant_state
 from graspsim.controllers.estimation.state_ekf import EKFSettings
 from graspsim.controllers.feedback.feedforward import sample_times
-from graspsim.controllers.mpc.model_windows import KinematicTables
+from graspsim.controllers.mpc.model_windows import KinematicTables, MemoryTables
 from graspsim.controllers.mpc.nominal import MPC
 from graspsim.controllers.optimal.transcription import TranscriptionOptions, problem
 from graspsim.errors import ConfigError
+from graspsim.tissues.qlv import QLVParams
 
 
 @register("mpc-adaptive")
@@ -83,15 +95,38 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         any believed tissue model (a QLV truth too)."""
         return MPC(estimator="ekf", ekf=self.joint_ekf.state_filter(), **self._plan_options)
 
+    @property
+    def memory(self) -> tuple[float, ...]:
+        """The time constants [s] of the learned relaxation (empty: no memory)."""
+        return self.joint_ekf.relaxation_basis
+
+    def memory_belief(self, tissue) -> QLVParams | None:
+        """The model the plans start on with memory: QLV on the basis, the belief's alpha, beta and
+        no relaxation (g = 0, the exponential law); None without memory."""
+        if not self.memory:
+            return None
+        return QLVParams(alpha=tissue.alpha, beta=tissue.beta, g=(0.0,) * len(self.memory), tau=self.memory)
+
     def check(self, scenario) -> None:
         super().check(scenario)
-        if scenario.model_tissue is not None:
+        if scenario.model_tissue is not None and scenario.model_tissue != self.memory_belief(scenario.belief):
             raise ConfigError("model_tissue", scenario.belief_record.model,
-                              "allowed: the exponential model for mpc-adaptive (the joint EKF learns its alpha, beta)")
+                              "allowed: the exponential model for mpc-adaptive (the joint EKF learns its alpha, beta; "
+                              "ekf.relaxation_basis adds a learned relaxation)")
+        if self.memory:
+            per = self._plan_options["applied_horizon"] / self._plan_options["control_interval"]
+            if abs(per - round(per)) > 1e-9 * max(1.0, per) or round(per) < 1:
+                raise ConfigError("applied_horizon", self._plan_options["applied_horizon"],
+                                  "allowed with ekf.relaxation_basis: a whole multiple of control_interval "
+                                  f"({self._plan_options['control_interval']:g} s; the re-plans on the mesh)")
         joint_ekf_params(scenario, self.joint_ekf)  # refuses bad settings before any work
 
     def reset(self, scenario) -> None:
+        memory = self.memory_belief(scenario.belief)
+        if memory is not None:  # MPC's problems, tables and feedforward on the QLV belief of the basis
+            scenario = replace(scenario, model_tissue=memory)
         super().reset(scenario)
+        self._memory0 = self._model_record = memory
         self._cur_reference = None
         self._joint_reset(scenario)
         self._belief = scenario.belief
@@ -102,13 +137,20 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         # estimate (the weights' rho is resolved on the task, so the structure is the belief's)
         self._cores = {}
         self._kin = KinematicTables(self._reference, self._problem, self._n_mesh, self._t_mid)
+        self._mem = (MemoryTables(self._reference, self._problem, self._n_mesh, self._t_mid,
+                                  [1.0 / t for t in self.memory]) if memory is not None else None)
+        self._mem_window = None
 
     # ------------------------------------------------------------------ the re-plan's model
     def _update_model(self, k: int, y) -> None:
         """Bind the plan's problem, reference window and feedforward to the estimate at sample k."""
+        s = self._corrected(y)
         if self.adapt:
-            a, b, d = ident_parameters(self._params, self._corrected(y))
+            a, b, d = ident_parameters(self._params, s)
             self._model = replace(self._belief, alpha=float(a), beta=float(b), damping=float(d))
+            if self._memory0 is not None:
+                g = tuple(float(v) for v in memory_fractions(self._params, s))
+                self._model_record = replace(self._memory0, alpha=float(a), beta=float(b), g=g)
         model = self._model
         self._cur_reference = replace(self._reference, model=model)
         self._problem = self._bound(model, self.transcription)
@@ -116,7 +158,12 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
             self._problem_cold = (self._bound(model, self._cold) if self.transcription.warm_start
                                   else self._problem)
         k1 = min(k + self._n_applied, self._n)
-        if self.transcription.feedforward:  # Eq. 1 on the model: feedforward_force(self._cur_reference, t_mid)
+        if self._mem is not None:  # the window from the filter's internal states; u_ff with them
+            self._mem_window, uff = self._mem.window(k // self._per, model, self._model_record,
+                                                     memory_plant_state(self._params, s)[2:], k, k1)
+            if self.transcription.feedforward:
+                self._uff[k:k1] = uff
+        elif self.transcription.feedforward:  # Eq. 1 on the model: feedforward_force(self._cur_reference, t_mid)
             self._uff[k:k1] = self._kin.feedforward(k, k1, model)
 
     def _estimate(self, y, ref=None) -> np.ndarray:
@@ -127,7 +174,10 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         to the model's values (``CollocationProblem.bind``: no rebuild, no cache lookup per re-plan)."""
         core = self._cores.get(options)
         if core is None:
-            core = self._cores[options] = problem(self._belief, self._weights, self.n_intervals, options)
+            core = self._cores[options] = problem(self._belief, self._weights, self.n_intervals, options,
+                                                  self._memory0)
+        if self._memory0 is not None:
+            return core.bind(model, self._model_record)
         return core if model == self._belief else core.bind(model)
 
     def _ref_window(self, k: int):
@@ -138,6 +188,8 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         """
         if getattr(self, "_cur_reference", None) is None:
             return super()._ref_window(k)
+        if self._mem_window is not None:
+            return self._mem_window
         phase, j = k % self._per, k // self._per
         if phase:
             return self._problem.reference_samples(self._cur_reference, k * self._dt)
@@ -148,6 +200,8 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         super()._plan(k, t, y)
         m = self._model
         self.solves[-1]["model"] = {"alpha": m.alpha, "beta": m.beta, "damping": m.damping}
+        if self._memory0 is not None:
+            self.solves[-1]["relaxation"] = list(self._model_record.g)
 
     def resolve(self, i: int, *, solver: str = "ipopt"):
         """Solve recorded problem ``i`` again, cold, on the model it was solved on (see :meth:`MPC.resolve`)."""
@@ -156,8 +210,15 @@ class AdaptiveMPC(JointEKFEstimate, MPC):
         ref = replace(self._reference, model=model)
         opts = TranscriptionOptions(**{**asdict(self.transcription), "warm_start": False, "solver": solver,
                                        "codegen": "off"})
-        pr = problem(model, self._weights, self.n_intervals, opts)
-        return pr.solve(rec["x0"], pr.reference_samples(ref, rec["k"] * self._dt), t0=rec["t"],
+        if self._memory0 is not None:  # the window from the internal states the plan started from
+            record = replace(self._memory0, alpha=model.alpha, beta=model.beta, g=tuple(rec["relaxation"]))
+            pr = problem(model, self._weights, self.n_intervals, opts, record)
+            k = rec["k"]
+            window, _ = self._mem.window(k // self._per, model, record, rec["x0"][2:], k, k + 1)
+        else:
+            pr = problem(model, self._weights, self.n_intervals, opts)
+            window = pr.reference_samples(ref, rec["k"] * self._dt)
+        return pr.solve(rec["x0"], window, t0=rec["t"],
                         x_final=self._terminal_reference(rec["t"]), terminal_weights=self.terminal_weights,
                         input_limit=self.input_limit)
 

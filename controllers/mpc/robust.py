@@ -479,6 +479,10 @@ class RobustMPC(JointEKFEstimate, MPC):
         require_estimator("mpc-robust", estimator)
         if not isinstance(joint_ekf, JointEKFSettings):
             raise ConfigError("joint_ekf", joint_ekf, "allowed: a JointEKFSettings")
+        if joint_ekf.relaxation_basis:
+            raise ConfigError("joint_ekf.relaxation_basis", list(joint_ekf.relaxation_basis),
+                              "allowed: () for mpc-robust (its scenarios are exponential laws; "
+                              "mpc-adaptive learns a relaxation)")
         self.joint_ekf = joint_ekf
         self._estimator_params = np.zeros(0)
         self._initial = np.zeros(0)

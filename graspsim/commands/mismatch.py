@@ -75,11 +75,12 @@ def main(args) -> int:
     cells = mismatch.cells_of(a_scales, b_scales)
     result = {"form": form, "scales": {axes[0]: list(a_scales), axes[1]: list(b_scales)},
               "noise": {"input_noise": noise[0], "output_noise": noise[1]}}
+    twins = mismatch.shared_twins(specs)
     for conv in ("measured", "true"):
         summ = mismatch.summarize(rows, names, cells, convention=conv, axes=axes)
         result[f"cells_{conv}"] = summ
         result[f"robustness_{conv}"] = mismatch.robustness(summ, names, axes)
-        result[f"learning_{conv}"] = mismatch.learning_goal(summ, names, axes)
+        result[f"learning_{conv}"] = mismatch.learning_goal(summ, names, axes, twins=twins)
     result["not_ok"] = [{k: r[k] for k in ("controller", *axes, "seed", "status", "message")}
                         for r in rows if r["status"] != "ok"]
     result["cpu_per_run"] = mismatch.cpu_per_run(rows, names)

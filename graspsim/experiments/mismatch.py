@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -219,10 +219,33 @@ def family(name: str) -> str | None:
     return fam if fam != base else None
 
 
+def shared_twins(specs: Sequence[Any]) -> dict[str, str]:
+    """{learner label: label of a run twin} for each learner whose own ``X@model=truth`` is not
+    run but whose twin is the same controller as one that is (built the same, with the same
+    settings): ``mpc-adaptive`` and ``mpc-adaptive@ekf.relaxation_basis=[...]`` share theirs."""
+    labels = {s.label for s in specs}
+    run_twins = [(s, s.make()) for s in specs if s.knows_truth]
+    out: dict[str, str] = {}
+    for s in specs:
+        if s.knows_truth or not family(s.label) or f"{s.label}@model=truth" in labels:
+            continue
+        own = replace(s, label="", model="truth").make()
+        for t, built in run_twins:
+            if type(built) is type(own) and _settings(built) == _settings(own):
+                out[s.label] = t.label
+                break
+    return out
+
+
+def _settings(controller) -> dict:
+    return {k: v for k, v in controller.info().items() if k != "name"}
+
+
 def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple[str, str] = AXES,
-                  *, factor: float = noisemap.NEAR_FACTOR) -> dict[str, Any]:
+                  *, factor: float = noisemap.NEAR_FACTOR, twins: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Per learning controller X of family F (:func:`family`) run beside its known-model twin
     ``X@model=truth`` (the learner with its learning off and the same information; else the
+    twin it shares with another learner, ``twins`` from :func:`shared_twins`; else the
     family's ``F@model=truth``) and the nominal ``F``, if run, per cell, by mean J:
 
     * ``ratio`` = J(X) / J(known); the goal's first half: ratio <= ``factor`` (1.1: within 10 %);
@@ -239,7 +262,8 @@ def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple
         if not fam or "@model=truth" in n:  # not a learner, or a known-model baseline (a twin)
             continue
         twin = f"{n}@model=truth"
-        known = twin if twin in controllers else f"{fam}@model=truth"
+        shared = (twins or {}).get(n)
+        known = twin if twin in controllers else shared or f"{fam}@model=truth"
         if known not in controllers:
             continue
         nominal = fam if fam in controllers else None
@@ -252,7 +276,8 @@ def learning_goal(cells: Sequence[dict], controllers: Sequence[str], axes: tuple
             rows.append(row)
         finite = [r["ratio"] for r in rows if math.isfinite(r["ratio"])]
         worst = max(rows, key=lambda r: r["ratio"] if not math.isnan(r["ratio"]) else -1.0)
-        entry = {"known": known, "twin": known == twin, "nominal": nominal, "factor": factor, "cells": len(rows),
+        entry = {"known": known, "twin": known in (twin, shared), "nominal": nominal, "factor": factor,
+                 "cells": len(rows),
                  "within": sum(r["ratio"] <= factor for r in rows),
                  "failed_cells": [[r[ax], r[ay]] for r in rows if not r["ratio"] <= factor],
                  "median_ratio": float(np.median(finite)) if finite else math.nan,

@@ -13,6 +13,7 @@ source                                       made by (its ``command.txt``, or th
                                              ``graspsim benchmark`` of the three policies
 ``docs/results/robustness/results.json``     ``graspsim mismatch`` of the learners and their twins
 ``docs/results/robust-tree/results.json``    ``graspsim mismatch`` of ``mpc-robust``, its twin and ``mpc``
+``docs/results/relaxation/results.json``     ``graspsim mismatch`` of the memory learner on a QLV truth
 ============================================ =============================================
 
 :func:`generate` turns them into Markdown pages under ``docs/results/generated/`` (each
@@ -460,6 +461,11 @@ TREE_RATIO = ("Ratio: the robust MPC's mean J over its twin's (the same controll
               "within: the ratio at most the factor. A diverged run makes its cell's mean infinite.")
 """What the fixed-grid robust MPC's page's ratio is."""
 
+MEMORY_RATIO = ("Ratio: the learner's mean J over its twin's (the MPC on the truth's QLV law with the state "
+                "EKF of its internal states, the same re-plan interval); within: the ratio at most the factor. "
+                "The plain `mpc-adaptive` (no memory) has the same twin, so it is set against the same runs.")
+"""What the memory learner's page's ratio is."""
+
 
 def robustness_page(results: Mapping[str, Any] | None, command: str, source: str, about: str = LEARNER_RATIO) -> str:
     """The learners (or the robust MPC) against their known-model twins over the mismatch map:
@@ -481,8 +487,10 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
              + (f", measured by {version}" if version else "") + ". " + about, "",
              "| controller | twin | within | median | worst (cell) | failing cells |", "|---|---|---|---|---|---|"]
     for name, g in goal.items():
-        worst = g.get("worst_cell")
-        cell = f" ({worst[0]:g}, {worst[1]:g})" if worst else ""
+        # the worst cell in the page's axis order (a results file may hold its axes in another)
+        finite = [r for r in g["ratios"] if not math.isnan(r["ratio"])]
+        worst = max(finite, key=lambda r: r["ratio"]) if finite else None
+        cell = f" ({worst[rows_ax]:g}, {worst[cols_ax]:g})" if worst else ""
         fails = [r for r in g["ratios"] if not (r["ratio"] <= g["factor"])]
         failing = ", ".join(f"({r[rows_ax]:g}, {r[cols_ax]:g}) {ratio(r['ratio'], 3)}" for r in fails) or "none"
         pct = round((g["factor"] - 1) * 100)
@@ -658,6 +666,12 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     outputs[out_dir / "robust_tree.md"] = robustness_page(
         rt, command_of(rt, rt_dir, "bash scripts/docs_produce.sh robust-tree"),
         "docs/results/robust-tree/results.json", about=TREE_RATIO).encode()
+
+    rx_dir = docs / "results" / "relaxation"
+    rx = _read_json(rx_dir / "results.json")
+    outputs[out_dir / "relaxation.md"] = robustness_page(
+        rx, command_of(rx, rx_dir, "bash scripts/docs_produce.sh relaxation"),
+        "docs/results/relaxation/results.json", about=MEMORY_RATIO).encode()
 
     ln_dir = docs / "results" / "learning"
     ln_cmd = (ln_dir / "command.txt").read_text().strip() if (ln_dir / "command.txt").is_file() else \
