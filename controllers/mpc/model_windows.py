@@ -60,6 +60,14 @@ MEMORY_STEP = 1e-3
 10-ms interval; each node-to-node step is Simpson's rule, error O(step^5) per step)."""
 
 
+def _memory_step(Ea, Em, Eb, rd):
+    """integral_a^b e^{-r (b - s)} dE/ds ds over one step of length d (``rd`` = r d), from E at
+    a, the midpoint and b: E(b) - e^{-r d} E(a) - r integral_a^b e^{-r (b-s)} E ds, the last by
+    Simpson's rule (:class:`MemoryTables`)."""
+    e1, eh = np.exp(-rd), np.exp(-0.5 * rd)
+    return Eb - e1 * Ea - rd / 6.0 * (e1 * Ea + 4.0 * eh * Em + Eb)
+
+
 class MemoryTables:
     """Reference windows and feedforward on a QLV model whose fractions are learned (the joint
     EKF with memory), re-planned on the mesh of t = 0.
@@ -112,10 +120,7 @@ class MemoryTables:
         b, r = record.beta, self.rates
         En, Em, Eq = np.exp(b * self.node_p[node]), np.exp(b * pm), np.exp(b * p)
         dq = tq[..., None] * r
-        e1, eh = np.exp(-dq), np.exp(-0.5 * dq)
-        inc = Eq[..., None] - e1 * En[..., None] - dq / 6.0 * (e1 * En[..., None] + 4.0 * eh * Em[..., None]
-                                                              + Eq[..., None])
-        w = e1 * W[node - j0] + inc
+        w = np.exp(-dq) * W[node - j0] + _memory_step(En[..., None], Em[..., None], Eq[..., None], dq)
         t = node * self.step + tq
         return np.exp(-(t - t0)[..., None] * r) * np.asarray(zeta0, float) + record.alpha * w
 
@@ -131,9 +136,8 @@ class MemoryTables:
         b, r, dt = record.beta, self.rates, self.step
         En = np.exp(b * self.node_p[j0:j1 + 1])
         Em = np.exp(b * self.node_pm[j0:j1])
-        e1, eh = np.exp(-dt * r), np.exp(-0.5 * dt * r)
-        inc = (En[1:, None] - e1 * En[:-1, None]
-               - dt * r / 6.0 * (e1 * En[:-1, None] + 4.0 * eh * Em[:, None] + En[1:, None]))
+        e1 = np.exp(-dt * r)
+        inc = _memory_step(En[:-1, None], Em[:, None], En[1:, None], dt * r)
         W = np.zeros((j1 - j0 + 1, r.size))
         for i in range(r.size):  # W_{q+1} = e1_i W_q + inc_q, W_0 = 0
             W[1:, i] = lfilter([1.0], [1.0, -e1[i]], inc[:, i])
