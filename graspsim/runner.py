@@ -204,18 +204,17 @@ def _run_plain(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, 
 def _run_fast(controller, plant, noise, vv, measure_velocity, runaway, dt, xs, ys, us, uas):
     n = us.shape[0]
     kind, plant_tuple, x = plant.compiled_step()
-    segment = segment_for(kind, plant)
     k = 0
     while k < n:
         y = _measure(x, noise, vv, k, measure_velocity)
         law = controller.compiled(k, k * dt, y)
         if law is None or law.kind not in laws.KINDS:
             # the compiled dispatch raises too; here the error also names the controller
-            kind = None if law is None else law.kind
-            raise ValueError(f"controller {controller.name!r} handed the compiled loop the law kind {kind!r} "
+            raise ValueError(f"controller {controller.name!r} handed the compiled loop the law kind "
+                             f"{None if law is None else law.kind!r} "
                              f"at sample {k}; {laws.ALLOWED_KINDS}")
         k_end = min(int(law.valid_until), n)
-        status = segment(
+        status = segment_for(kind, plant, law=law.kind)(
             law.kind, law.packed, law.state, law.table, k, k_end, x,
             noise.input, noise.position, vv, measure_velocity, runaway, plant_tuple,
             xs, ys, us, uas,

@@ -227,7 +227,7 @@ def test_compiled_n_state_ekf_law_runs_the_same_filter():
     plant.reset((0.0, 0.0))
     pkind, plant_tuple, x = plant.compiled_step()
     xs, ys, us, uas = np.zeros((n + 1, 4)), np.zeros((n, 2)), np.zeros(n), np.zeros(n)
-    status = segment_for(pkind, plant)(kind, params, state, table, 0, n, x, r.noise.input, r.noise.position,
+    status = segment_for(pkind, plant, law=kind)(kind, params, state, table, 0, n, x, r.noise.input, r.noise.position,
                                        r.noise.velocity, True, 1.0, plant_tuple, xs, ys, us, uas)
     assert status == OK
     ekf = ExtendedKalmanFilterN(sc)

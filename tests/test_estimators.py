@@ -102,7 +102,7 @@ def test_compiled_law_runs_the_same_filter(noisy_run):
     same ekf_correct/ekf_predict (compiled once, plain once): equal to round-off, 1e-12
     relative (a few ulps of the ~1e-1..1e-10 entries; measured: exactly equal).
     """
-    from graspsim.fastloop import OK, ode_segment
+    from graspsim.fastloop import OK, segment_for
     from graspsim.plants import make_plant
 
     sc, r = noisy_run
@@ -115,9 +115,9 @@ def test_compiled_law_runs_the_same_filter(noisy_run):
     kind, plant_tuple, x = plant.compiled_step()
     assert kind == "ode"
     xs, ys, us, uas = np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n)
-    status = ode_segment(laws.TABLE_EKF, ekf.params, state, table, 0, n, x, r.noise.input[:n],
-                         r.noise.position[:n], r.noise.velocity[:n], True, 1.0, plant_tuple,
-                         xs, ys, us, uas)
+    segment = segment_for(kind, plant, law=laws.TABLE_EKF)
+    status = segment(laws.TABLE_EKF, ekf.params, state, table, 0, n, x, r.noise.input[:n],
+                     r.noise.position[:n], r.noise.velocity[:n], True, 1.0, plant_tuple, xs, ys, us, uas)
     assert status == OK  # ran to the end
     np.testing.assert_array_equal(us, table[:, 0])  # the law applied the table
     # the plant saw the same forces as in the run, so the same states and measurements

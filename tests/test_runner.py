@@ -163,17 +163,21 @@ def test_unknown_law_kind_raises_on_both_paths(short):
     row = np.zeros(1)
     with pytest.raises(ValueError, match=r"unknown law kind; allowed: 0 \(TABLE\)"):
         laws.evaluate(99, np.zeros(1), np.zeros(1), row, 0.0, 0.0)
-    from graspsim.fastloop import ode_segment
+    from graspsim.fastloop import OTHER_KIND, segment_for
     from graspsim.plants import make_plant
 
+    # the compiled loop holds one law: an unknown kind has no loop, and a loop refuses another's kind
+    with pytest.raises(ValueError, match=r"unknown law kind; allowed: 0 \(TABLE\).*\(got 99\)"):
+        segment_for("ode", law=99)
     plant = make_plant("ode", short)
     plant.reset((0.0, 0.0))
     _, plant_tuple, x = plant.compiled_step()
     n = 3
     z = np.zeros(n)
-    with pytest.raises(ValueError, match=r"unknown law kind; allowed: 0 \(TABLE\)"):
-        ode_segment(99, np.zeros(1), np.zeros(1), np.zeros((n, 1)), 0, n, x, z, z, z, True, 1.0, plant_tuple,
-                    np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
+    with pytest.raises(ValueError, match=OTHER_KIND):
+        segment_for("ode", law=laws.TABLE)(99, np.zeros(1), np.zeros(1), np.zeros((n, 1)), 0, n, x, z, z, z, True,
+                                           1.0, plant_tuple, np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n),
+                                           np.zeros(n))
     # the runner refuses it before the loop starts, naming the controller and the kind
     with pytest.raises(ValueError, match=r"controller 'unknown-law' .*law kind 99 at sample 0"):
         run(_UnknownLaw(), short, fast=True)

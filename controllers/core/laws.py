@@ -2,20 +2,20 @@
 
 Every function here is plain Python on floats and 1-D float64 arrays, marked
 ``register_jitable``: the plain path calls them as they are, and
-:mod:`graspsim.fastloop` compiles these very functions with numba. ``evaluate`` is the one dispatch.
+:mod:`graspsim.fastloop` compiles these very functions with numba. :data:`LAWS` is the one table of them.
 
 ``params`` is the packed array of the law's typed record (:mod:`graspsim.controllers.core.lawparams`),
 read by the record's field offsets (``params[PID_AT.kp]``): :data:`LAWS` names each kind's
-record, and :class:`graspsim.controllers.core.base.CompiledLaw` refuses any other.
+function and record, and :class:`graspsim.controllers.core.base.CompiledLaw` refuses any other.
 
-What is inlined into the compiled loop: ``evaluate`` and the three light laws (table, PID, FLDB), whose
-few operations per sample would otherwise pay a call. The laws that run an estimator (an EKF, the
-joint EKF, the grid RLS) are compiled once per process as functions and called: numba types an
-``inline="always"`` callee again at every call site, so inlining them (and the tissue models under
-them) into every plant's loop cost about 160 s of compilation per plant on a cold cache, against
-about 90 s for the first plant and 5 s (MuJoCo) to 80 s (an n-state tissue plant) for each other one now, with the same
-numbers (the calls change no floating-point operation) and no measurable loss per sample beside
-the estimator's own work.
+The compiled loop (:mod:`graspsim.fastloop`) is compiled once per plant and law kind, and calls its
+one law directly: a loop compiles only the law it runs. The three light laws (table, PID, FLDB) are
+inlined into it, whose few operations per sample would otherwise pay a call. The laws that run an
+estimator (an EKF, the joint EKF, the grid RLS) are compiled once per process as functions and
+called: numba types an ``inline="always"`` callee again at every call site, so inlining them (and
+the tissue models under them) into every plant's loop would compile them again for each plant,
+with the same numbers (the calls change no floating-point operation) and no measurable loss per
+sample beside the estimator's own work.
 """
 
 from __future__ import annotations
@@ -218,34 +218,17 @@ KINDS = {k: v[0] for k, v in LAWS.items()}
 ALLOWED_KINDS = "allowed: " + ", ".join(f"{k} ({v})" for k, v in KINDS.items())
 
 UNKNOWN_KIND = "unknown law kind; " + ALLOWED_KINDS
-"""The error of :func:`evaluate`: one constant string, because numba before 0.68 cannot lower a
-message built at run time inside compiled code (the runner names the offending kind before the
-loop starts, :func:`graspsim.runner.run`)."""
+"""The error of :func:`evaluate` and of :func:`graspsim.fastloop.segment` (the runner names the
+offending kind and the controller before the loop starts, :func:`graspsim.runner.run`)."""
 
 
-@register_jitable(inline="always")
 def evaluate(kind, params, state, row, y1, y2):
-    """Dispatch on ``kind`` (one of :data:`KINDS`).
+    """The law ``kind`` (one of :data:`KINDS`) on one sample, from Python: the row of :data:`LAWS`
+    that the compiled loop runs too.
 
     Raises:
-        ValueError: ``kind`` is not a known law, plain or compiled alike (never a NaN force).
+        ValueError: ``kind`` is not a known law (never a NaN force).
     """
-    if kind == TABLE:
-        return table_law(params, state, row, y1, y2)
-    if kind == PID:
-        return pid_law(params, state, row, y1, y2)
-    if kind == FLDB:
-        return fldb_law(params, state, row, y1, y2)
-    if kind == TABLE_EKF:
-        return table_ekf_law(params, state, row, y1, y2)
-    if kind == FLDB_ADAPTIVE:
-        return fldb_adaptive_law(params, state, row, y1, y2)
-    if kind == FLDB_TISSUE:
-        return fldb_tissue_law(params, state, row, y1, y2)
-    if kind == TABLE_EKF_TISSUE:
-        return table_ekf_tissue_law(params, state, row, y1, y2)
-    if kind == TABLE_IDENT:
-        return table_ident_law(params, state, row, y1, y2)
-    if kind == LINEAR_POLICY:
-        return linear_policy_law(params, state, row, y1, y2)
-    raise ValueError(UNKNOWN_KIND)
+    if kind not in LAWS:
+        raise ValueError(UNKNOWN_KIND)
+    return LAWS[kind][1](params, state, row, y1, y2)

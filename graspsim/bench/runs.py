@@ -43,10 +43,10 @@ def mujoco_step_floor(scenario: Scenario) -> float:
     import mujoco
 
     from graspsim.controllers.core import laws
-    from graspsim.fastloop import mujoco_segment
+    from graspsim.fastloop import segment
     from graspsim.plants import callbacks
     from graspsim.plants.mujoco import load_model
-    from graspsim.plants.native import mj_step_address
+    from graspsim.plants.native import mj_step_address, mujoco_sample_step
 
     if callbacks.installed() is not None:
         return float("nan")
@@ -58,7 +58,7 @@ def mujoco_step_floor(scenario: Scenario) -> float:
     # the plant tuple of MujocoPlant.compiled_step on the exponential tissue (no carrier states)
     plant = (mj_step_address(), model._address, data._address, data.ctrl, data.qpos, data.qvel,
              data.actuator_force, 1, data.act, 0)
-    seg = mujoco_segment()
+    seg = segment(mujoco_sample_step, "mujoco", laws.TABLE)
 
     def go():
         mujoco.mj_resetData(model, data)
@@ -84,8 +84,9 @@ def ode_step_floor(scenario: Scenario) -> float:
     def go():
         plant.reset((0.0, 0.0))
         kind, plant_tuple, x = plant.compiled_step()
-        segment_for(kind, plant)(laws.TABLE, z[:1], z[:1], table, 0, n, x, z, z, z, True, 1.0, plant_tuple,
-                                 np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
+        seg = segment_for(kind, plant, law=laws.TABLE)
+        seg(laws.TABLE, z[:1], z[:1], table, 0, n, x, z, z, z, True, 1.0, plant_tuple,
+            np.zeros((n + 1, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n))
 
     return _median_time(go, 5, "bare ODE RK4 floor")
 

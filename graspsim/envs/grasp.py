@@ -236,7 +236,7 @@ class GraspEnv(gym.Env):
             self._table = np.zeros((n, 1))
         kind, self._plant_tuple, self._x = plant.compiled_step()
         self._xs[0] = self._x
-        self._segment = segment_for(kind, plant)
+        self._segment = segment_for(kind, plant, law=laws.TABLE)
         self._k = 0
         self._u_last = 0.0
         self._return = 0.0
