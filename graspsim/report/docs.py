@@ -467,6 +467,12 @@ MEMORY_RATIO = ("Ratio: the learner's mean J over its twin's (the MPC on the tru
 """What the memory learner's page's ratio is."""
 
 
+GRID_MEANING = {("alpha_scale", "beta_scale"): "the truth over the model",
+                ("relaxation", "tau_scale"): "the truth's relaxed fraction of the force, and its time constants "
+                                             "over the QLV record's"}
+"""What a mismatch map's two axes are, by their names (sorted)."""
+
+
 def robustness_page(results: Mapping[str, Any] | None, command: str, source: str, about: str = LEARNER_RATIO) -> str:
     """The learners (or the robust MPC) against their known-model twins over the mismatch map:
     coverage, median, worst cell and the failing cells, then each one's ratio per cell; the runs
@@ -482,7 +488,8 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
     version = (results.get("config") or {}).get("version")
     lines = [_made_by(command, source),
              f"Truth grid {len(rows)} x {len(cols)} ({rows_ax.replace('_', ' ')} x {cols_ax.replace('_', ' ')}, "
-             f"the truth over the model), {noise['input_noise']:g} % input and {noise['output_noise']:g} % output "
+             f"{GRID_MEANING.get(tuple(sorted((rows_ax, cols_ax))), 'the truth over the model')}), "
+             f"{noise['input_noise']:g} % input and {noise['output_noise']:g} % output "
              f"noise, {len(results['seeds'])} seeds per cell, {results['sweep']['n_runs']} runs"
              + (f", measured by {version}" if version else "") + ". " + about, "",
              "| controller | twin | within | median | worst (cell) | failing cells |", "|---|---|---|---|---|---|"]
