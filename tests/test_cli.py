@@ -19,6 +19,22 @@ def test_run_json_prints_a_cost(capsys):
     assert out["conventions"]["sample_period"] == 1e-4 and set(out["costs"]) == {"measured", "true"}
 
 
+def test_run_at_model_truth_runs_the_twin_on_the_truth(capsys):
+    """``NAME@model=truth`` is the known-model twin on the truth's model, as in the sweeps: with a
+    wrong belief given, the same J as with the right one (exactly: the same scenario then)."""
+    short = ["--hold-start", "0.5", "--hold-end", "1", "--ramp-down-end", "1.5", "--corner-width", "0.1",
+             "--t-final", "2", "--json"]
+
+    def cost(controller, *extra):
+        assert main(["run", "--controller", controller, *short, *extra]) == 0
+        return json.loads(capsys.readouterr().out)["J"]
+
+    right = cost("fldb-adaptive@model=truth")
+    assert cost("fldb-adaptive@model=truth", "--model-alpha", "50") == right
+    # the belief matters to the twin when it is not told the truth, so the check above can fail
+    assert cost("fldb-adaptive@ekf.learn=false", "--model-alpha", "50") != right
+
+
 def test_run_writes_trajectory_and_config(tmp_path):
     out = tmp_path / "run"
     assert main(

@@ -120,6 +120,7 @@ def main(args) -> int:
     scenario = scenario_from_args(args)
     # options: [controller.NAME] of --config, then NAME@KEY=VALUE, then --set KEY=VALUE
     spec = parse_spec(args.controller, base=controller_tables(args), extra=set_options(args), field="--controller")
+    scenario = spec.scenario_for(scenario)  # NAME@model=truth: the twin on the truth's model, as in the sweeps
     check_controllers([spec], "--controller", scenario)
     controller = spec.make()
     rollout = run(controller, scenario, backend=args.backend, fast=False if args.plain else None,
