@@ -86,8 +86,15 @@ def feedforward(reference, t, record: TissueRecord | None = None) -> Feedforward
             alpha, beta = record.alpha, record.beta
         return FeedforwardSamples(inverse_dynamics(p, v, a, m, d, alpha, beta), np.zeros(t.shape + (0,)))
     z = reference_states(reference, t, record)
+    return FeedforwardSamples(model_input(p, v, a, z, m, d, record), z)
+
+
+def model_input(p, v, a, z, mass: float, damping: float, record: TissueRecord) -> np.ndarray:
+    """Eq. 1 with the force of any tissue law: u = m p'' + d p' + F(p, p', z) [N], at positions
+    ``p`` [m], velocities ``v`` [m/s], accelerations ``a`` [m/s^2] and internal states ``z``
+    (shape ``p.shape + (n_internal,)``) of ``record``'s model."""
     f = tissues.model_of(record).force(p, v, np.moveaxis(z, -1, 0), record.packed())
-    return FeedforwardSamples(m * a + d * v + f, z)
+    return mass * a + damping * v + f
 
 
 def reference_states(reference, t, record: TissueRecord, *, step: float = REFERENCE_STEP) -> np.ndarray:

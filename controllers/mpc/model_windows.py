@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from graspsim import tissues
+from graspsim.controllers.feedback.feedforward import model_input
 from graspsim.controllers.optimal.transcription import ReferenceWindow
 from graspsim.tissues.exponential import inverse_dynamics, steady_input
 
@@ -116,7 +116,7 @@ class MemoryTables:
     def _zeta(self, name: str, sl, t0: float, j0: int, record, zeta0, W) -> np.ndarray:
         """zeta_r (..., n) at the query set ``name``'s entries ``sl`` of a window from node j0 (t0 [s])."""
         node, tq, pm = (q[sl] for q in self._queries[name])
-        p = (self.kin.points if name == "points" else self.kin.mesh if name == "mesh" else self.kin.mid)[0][sl]
+        p = getattr(self.kin, name)[0][sl]
         b, r = record.beta, self.rates
         En, Em, Eq = np.exp(b * self.node_p[node]), np.exp(b * pm), np.exp(b * p)
         dq = tq[..., None] * r
@@ -145,10 +145,8 @@ class MemoryTables:
         cols = []
         for name, sl in (("points", slice(j, j + K)), ("mesh", slice(j, j + K + 1)), ("mid", slice(k, k1))):
             z = self._zeta(name, sl, t0, j0, record, zeta0, W)
-            kin = self.kin.points if name == "points" else self.kin.mesh if name == "mesh" else self.kin.mid
-            p, v, a = (x[sl] for x in kin)
-            force = tissues.model_of(record).force(p, v, np.moveaxis(z, -1, 0), record.packed())
-            uff = model.mass * a + model.damping * v + force  # Eq. 1 with the QLV force
+            p, v, a = (x[sl] for x in getattr(self.kin, name))
+            uff = model_input(p, v, a, z, model.mass, model.damping, record)  # Eq. 1 with the QLV force
             cols.append((p, v, steady_input(p, record.alpha, record.beta), uff, z))
         (pp, vp, urp, ufp, zp), (pm, vm, urm, ufm, zm), (_, _, _, uff, _) = cols
         window = ReferenceWindow(np.concatenate([np.stack([pp, vp, urp, ufp], axis=-1), zp], axis=-1),
