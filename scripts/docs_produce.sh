@@ -4,12 +4,12 @@
 # them into docs/results/generated/ and the README's headline table.
 #
 #   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [robustness] [robust-tree]
-#                                [relaxation] [bench]
+#                                [relaxation] [horizon] [bench]
 #   (default: reproduce crosscheck)
 #
 # benchmark, learning, robustness, robust-tree, relaxation and bench are opt-in: they take long (the full benchmark
 # about 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min,
-# the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell); learning trains three policies, about 12 min, then scores them in the benchmark's store,
+# the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell), its horizon study on one cell about 40 min; learning trains three policies, about 12 min, then scores them in the benchmark's store,
 # so run it after benchmark), and bench's times mean something only on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -84,6 +84,17 @@ for target in "${targets[@]}"; do
       cp out/relaxation/results.json docs/results/relaxation/
       echo "${cmd[*]}" > docs/results/relaxation/command.txt
       ;;
+    horizon)
+      # the memory learner and its twin at three horizons on a slow, strong relaxation
+      L='mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]'
+      cmd=(graspsim mismatch --tissue qlv --tau-scale 2.15443469 --relaxation 0.8 --input-noise 5 --output-noise 5
+           --seeds 5 --controllers "$L,$L@model=truth,$L@prediction_horizon=2,$L@prediction_horizon=2@model=truth,$L@prediction_horizon=4,$L@prediction_horizon=4@model=truth"
+           --out out/horizon)
+      "${cmd[@]}"
+      mkdir -p docs/results/horizon
+      cp out/horizon/results.json out/horizon/results.csv docs/results/horizon/
+      echo "${cmd[*]}" > docs/results/horizon/command.txt
+      ;;
     sb3)
       # needs stable-baselines3 and PyTorch (examples/sb3/train_sb3.py); the built-ins' runs are reused
       mkdir -p docs/results/learning
@@ -99,6 +110,6 @@ for target in "${targets[@]}"; do
       "${cmd[@]}"
       echo "${cmd[*]}" > docs/bench.command.txt
       ;;
-    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, learning, sb3, bench)" >&2; exit 2 ;;
+    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, learning, sb3, robustness, robust-tree, relaxation, horizon, bench)" >&2; exit 2 ;;
   esac
 done

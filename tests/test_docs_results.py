@@ -154,3 +154,35 @@ def test_robustness_page_lists_every_controllers_failed_runs_and_cpu_time():
     assert "| `mpc` | 2 diverged, 1 solver error | 0.25 | 0.3 | 1 |" in page
     assert "| `pid` | 1 diverged | – | – | – |" in page
     assert docs_results.TREE_RATIO in page
+
+
+def test_twins_page_pairs_each_learner_with_its_twin_seed_by_seed():
+    """Two learner/twin pairs on one cell: the means, the ratio, the seeds the learner wins and the
+    one-sided paired t-test's p, here recomputed from the t statistic by hand (mean difference over
+    its standard error, n - 1 degrees of freedom) so the page's use of scipy is checked too."""
+    import math
+
+    from scipy import stats
+
+    jl = {"a": [1.0, 1.2, 0.9, 1.1], "b": [2.0, 2.1, 1.9, 2.3]}
+    jt = {"a": [1.1, 1.3, 1.0, 1.0], "b": [2.0, 2.0, 2.0, 2.0]}
+    rows = [{"controller": name + tw, "seed": str(s), "J_measured": repr(j)}
+            for name in jl for tw, js in (("", jl[name]), ("@model=truth", jt[name])) for s, j in enumerate(js)]
+    goal = {n: {"known": n + "@model=truth"} for n in jl}
+    results = {"scales": {"tau_scale": [2.15443469], "relaxation": [0.8]},
+               "noise": {"input_noise": 5.0, "output_noise": 5.0}, "seeds": [0, 1, 2, 3],
+               "config": {"version": "graspsim 0.1.0 src abc"}, "learning_measured": goal}
+    page = docs_results.twins_page(results, rows, "graspsim mismatch x", "h.json")
+    assert "tau scale 2.15443, relaxation 0.8" in page and "4 paired seeds" in page
+    for name in jl:
+        d = [a - b for a, b in zip(jl[name], jt[name])]
+        n = len(d)
+        mean = sum(d) / n
+        se = math.sqrt(sum((x - mean) ** 2 for x in d) / (n - 1) / n)
+        p = stats.t.cdf(mean / se, n - 1)
+        ml, mt = sum(jl[name]) / n, sum(jt[name]) / n
+        wins = sum(x < 0 for x in d)
+        row = (f"| `{name}` | `{name}@model=truth` | {docs_results.fmt(ml, 4, sci=True)} | "
+               f"{docs_results.fmt(mt, 4, sci=True)} | {ml / mt:.3f} | {wins}/{n} | {docs_results.fmt(p)} |")
+        assert row in page, (row, page)
+    assert "No results file" in docs_results.twins_page(None, [], "c", "h.json")

@@ -14,6 +14,8 @@ source                                       made by (its ``command.txt``, or th
 ``docs/results/robustness/results.json``     ``graspsim mismatch`` of the learners and their twins
 ``docs/results/robust-tree/results.json``    ``graspsim mismatch`` of ``mpc-robust``, its twin and ``mpc``
 ``docs/results/relaxation/results.json``     ``graspsim mismatch`` of the memory learner on a QLV truth
+``docs/results/horizon/``                    ``graspsim mismatch`` of the memory learner and its twin
+                                             at three horizons on one cell (its ``results.csv`` too)
 ============================================ =============================================
 
 :func:`generate` turns them into Markdown pages under ``docs/results/generated/`` (each
@@ -532,6 +534,39 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
     return "\n".join(lines) + "\n"
 
 
+def twins_page(results: Mapping[str, Any] | None, rows: list[dict[str, str]], command: str, source: str) -> str:
+    """Each learner against its twin on one cell, seed by seed: the mean J of both, their ratio, the
+    seeds the learner wins and the one-sided paired t-test of "the learner's J is lower" (the
+    no-free-lunch test's, ``tests/test_twins.py``), from the sweep's ``results.csv`` rows."""
+    if results is None or not rows:
+        return _missing(source, command)
+    from scipy import stats
+
+    cell = {ax: v[0] for ax, v in results["scales"].items()}
+    noise = results["noise"]
+    version = (results.get("config") or {}).get("version")
+    where = ", ".join(f"{ax.replace('_', ' ')} {v:g}" for ax, v in cell.items())
+    lines = [_made_by(command, source),
+             f"One truth ({where}), {noise['input_noise']:g} % input and {noise['output_noise']:g} % output noise, "
+             f"{len(results['seeds'])} paired seeds (the same noise streams for both)"
+             + (f", measured by {version}" if version else "") + ". J is the measured cost of Eq. 4; p is the "
+             "one-sided paired t-test of the learner's J being lower than its twin's.", "",
+             "| learner | twin | J learner | J twin | ratio | seeds the learner wins | p |",
+             "|---|---|---|---|---|---|---|"]
+    for name, g in (results.get("learning_measured") or {}).items():
+        by = {c: {int(r["seed"]): float(r["J_measured"]) for r in rows if r["controller"] == c}
+              for c in (name, g["known"])}
+        seeds = sorted(set(by[name]) & set(by[g["known"]]))
+        jl = [by[name][s] for s in seeds]
+        jt = [by[g["known"]][s] for s in seeds]
+        ml, mt = sum(jl) / len(jl), sum(jt) / len(jt)
+        wins = sum(a < b for a, b in zip(jl, jt))
+        p = float(stats.ttest_rel(jl, jt, alternative="less").pvalue) if len(seeds) > 1 else float("nan")
+        lines.append(f"| `{name}` | `{g['known']}` | {fmt(ml, 4, sci=True)} | {fmt(mt, 4, sci=True)} | "
+                     f"{ratio(ml / mt, 3)} | {wins}/{len(seeds)} | {fmt(p)} |")
+    return "\n".join(lines) + "\n"
+
+
 def protocol_speed_page(bench: Mapping[str, Any] | None, command: str, source: str) -> str:
     """Seconds per 20-s run of an external controller by ``act(t, y)`` and by a compiled law."""
     speeds = (bench or {}).get("protocol_run_s")
@@ -679,6 +714,12 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     outputs[out_dir / "relaxation.md"] = robustness_page(
         rx, command_of(rx, rx_dir, "bash scripts/docs_produce.sh relaxation"),
         "docs/results/relaxation/results.json", about=MEMORY_RATIO).encode()
+
+    hz_dir = docs / "results" / "horizon"
+    hz = _read_json(hz_dir / "results.json")
+    outputs[out_dir / "horizon.md"] = twins_page(
+        hz, _csv_rows(hz_dir / "results.csv"), command_of(hz, hz_dir, "bash scripts/docs_produce.sh horizon"),
+        "docs/results/horizon/results.json").encode()
 
     ln_dir = docs / "results" / "learning"
     ln_cmd = (ln_dir / "command.txt").read_text().strip() if (ln_dir / "command.txt").is_file() else \
