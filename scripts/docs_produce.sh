@@ -7,7 +7,7 @@
 #                                [relaxation] [horizon] [bench]
 #   (default: reproduce crosscheck)
 #
-# benchmark, learning, robustness, robust-tree, relaxation and bench are opt-in: they take long (the full benchmark
+# benchmark, learning, robustness, robust-tree, relaxation, horizon and bench are opt-in: they take long (the full benchmark
 # about 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min,
 # the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell), its horizon study on one cell about 40 min; learning trains three policies, about 12 min, then scores them in the benchmark's store,
 # so run it after benchmark), and bench's times mean something only on a quiet machine.

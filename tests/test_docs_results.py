@@ -168,7 +168,7 @@ def test_twins_page_pairs_each_learner_with_its_twin_seed_by_seed():
     jt = {"a": [1.1, 1.3, 1.0, 1.0], "b": [2.0, 2.0, 2.0, 2.0]}
     rows = [{"controller": name + tw, "seed": str(s), "J_measured": repr(j)}
             for name in jl for tw, js in (("", jl[name]), ("@model=truth", jt[name])) for s, j in enumerate(js)]
-    goal = {n: {"known": n + "@model=truth"} for n in jl}
+    goal = {n: {"known": n + "@model=truth"} for n in (*jl, "c")}  # "c": no runs yet
     results = {"scales": {"tau_scale": [2.15443469], "relaxation": [0.8]},
                "noise": {"input_noise": 5.0, "output_noise": 5.0}, "seeds": [0, 1, 2, 3],
                "config": {"version": "graspsim 0.1.0 src abc"}, "learning_measured": goal}
@@ -185,4 +185,5 @@ def test_twins_page_pairs_each_learner_with_its_twin_seed_by_seed():
         row = (f"| `{name}` | `{name}@model=truth` | {docs_results.fmt(ml, 4, sci=True)} | "
                f"{docs_results.fmt(mt, 4, sci=True)} | {ml / mt:.3f} | {wins}/{n} | {docs_results.fmt(p)} |")
         assert row in page, (row, page)
+    assert "| `c` | `c@model=truth` | – | – | – | 0/0 | – |" in page
     assert "No results file" in docs_results.twins_page(None, [], "c", "h.json")

@@ -557,6 +557,9 @@ def twins_page(results: Mapping[str, Any] | None, rows: list[dict[str, str]], co
         by = {c: {int(r["seed"]): float(r["J_measured"]) for r in rows if r["controller"] == c}
               for c in (name, g["known"])}
         seeds = sorted(set(by[name]) & set(by[g["known"]]))
+        if not seeds:  # no paired runs (yet): the pair's row says so rather than guess
+            lines.append(f"| `{name}` | `{g['known']}` | – | – | – | 0/0 | – |")
+            continue
         jl = [by[name][s] for s in seeds]
         jt = [by[g["known"]][s] for s in seeds]
         ml, mt = sum(jl) / len(jl), sum(jt) / len(jt)
