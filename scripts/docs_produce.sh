@@ -4,12 +4,14 @@
 # them into docs/results/generated/ and the README's headline table.
 #
 #   bash scripts/docs_produce.sh [reproduce] [crosscheck] [benchmark] [learning] [sb3] [robustness] [robust-tree]
-#                                [relaxation] [horizon] [bench]
+#                                [relaxation] [horizon] [calibration] [bench]
 #   (default: reproduce crosscheck)
 #
-# benchmark, learning, robustness, robust-tree, relaxation, horizon and bench are opt-in: they take long (the full benchmark
+# benchmark, learning, robustness, robust-tree, relaxation, horizon, calibration and bench are opt-in: they take long (the full benchmark
 # about 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min,
-# the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell), its horizon study on one cell about 40 min; learning trains three policies, about 12 min, then scores them in the benchmark's store,
+# the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell), its horizon
+# study on one cell about 40 min, the joint EKF's calibration three identify studies of 40 runs, a few minutes each;
+# learning trains three policies, about 12 min, then scores them in the benchmark's store,
 # so run it after benchmark), and bench's times mean something only on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -95,6 +97,18 @@ for target in "${targets[@]}"; do
       cp out/horizon/results.json out/horizon/results.csv docs/results/horizon/
       echo "${cmd[*]}" > docs/results/horizon/command.txt
       ;;
+    calibration)
+      # the joint EKF's consistency at three random walks of ln alpha, ln beta (the default among them)
+      mkdir -p docs/results/calibration
+      : > docs/results/calibration/command.txt
+      for walk in 0.001 0.003 0.01; do
+        cmd=(graspsim identify --prior-draws --noise 1,5 --seeds 20 --set "ekf.walk_std=$walk,$walk,$walk"
+             --out "out/calibration-$walk")
+        "${cmd[@]}"
+        cp "out/calibration-$walk/results.json" "docs/results/calibration/walk-$walk.json"
+        echo "${cmd[*]}" >> docs/results/calibration/command.txt
+      done
+      ;;
     sb3)
       # needs stable-baselines3 and PyTorch (examples/sb3/train_sb3.py); the built-ins' runs are reused
       mkdir -p docs/results/learning
@@ -110,6 +124,6 @@ for target in "${targets[@]}"; do
       "${cmd[@]}"
       echo "${cmd[*]}" > docs/bench.command.txt
       ;;
-    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, learning, sb3, robustness, robust-tree, relaxation, horizon, bench)" >&2; exit 2 ;;
+    *) echo "unknown target: $target (allowed: reproduce, crosscheck, benchmark, learning, sb3, robustness, robust-tree, relaxation, horizon, calibration, bench)" >&2; exit 2 ;;
   esac
 done

@@ -187,3 +187,29 @@ def test_twins_page_pairs_each_learner_with_its_twin_seed_by_seed():
         assert row in page, (row, page)
     assert "| `c` | `c@model=truth` | – | – | – | 0/0 | – |" in page
     assert "No results file" in docs_results.twins_page(None, [], "c", "h.json")
+
+
+def _identify_study(walk: float, anees: float) -> dict:
+    """A tiny ``graspsim identify --prior-draws`` results.json: one noise level, two seeds, made-up figures."""
+    block = {"mean_anees": anees, "inside": 0.5, "above": 0.25, "below": 0.25, "dimension": 4, "band": [3.0, 5.0]}
+    runs = [{"covered_2sigma": {"alpha": 0.9, "beta": 0.8}}, {"covered_2sigma": {"alpha": 1.0, "beta": 0.6}}]
+    return {"config": {"seeds": [0, 1], "tolerance": 0.05, "version": "graspsim 0 src x",
+                       "estimator_settings": {"walk_std": [walk, walk, walk]}},
+            "levels": [{"noise_pct": 5.0, "runs": runs, "converged": 1, "median_convergence_s": None,
+                        "final_error": {"alpha": {"bias": 0.0123, "standard_error": 0.0045},
+                                        "beta": {"bias": -0.0067, "standard_error": 0.0021}},
+                        "nees": {"state": dict(block, mean_anees=2.81), "parameters": dict(block, mean_anees=1.44),
+                                 "joint": block}}]}
+
+
+def test_calibration_page_has_each_walks_figures_and_marks_the_default():
+    studies = [("walk-0.001.json", _identify_study(0.001, 3.21)), ("walk-0.003.json", _identify_study(0.003, 4.22))]
+    text = docs_results.calibration_page(studies, "bash scripts/docs_produce.sh calibration", "x", (0.003,) * 3)
+    rows = [r for r in text.splitlines() if r.startswith("| 0.00")]
+    assert len(rows) == 2
+    assert rows[0].startswith("| 0.001 | 5 | 2.81 (50 %) | 1.44 (50 %) | 3.21 (50 %) |")
+    assert rows[1].startswith("| 0.003 (default) | 5 |") and "4.22 (50 %)" in rows[1]
+    # the coverage is the mean over the seeds, the bias in % with its standard error
+    assert "| 0.95 / 0.70 | 1/2 | never (not every seed) | +1.23 % ± 0.45 / -0.67 % ± 0.21 |" in rows[0]
+    assert "graspsim 0 src x" in text
+    assert "No results file" in docs_results.calibration_page([], "cmd", "x", (0.003,) * 3)

@@ -276,8 +276,12 @@ class JointEKFSettings:
     """Floor on sigma_v in [m/s]."""
     estimate_damping: bool = False
     """Also estimate d (state ln d); otherwise d is the model's."""
-    walk_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
-    """Random-walk std of ln alpha, ln beta, ln d in [1/sqrt(s)] (relative drift per sqrt(s))."""
+    walk_std: tuple[float, float, float] = (0.003, 0.003, 0.003)
+    """Random-walk std of ln alpha, ln beta, ln d in [1/sqrt(s)] (relative drift per sqrt(s)). The
+    default is the calibrated one: with each seed's belief drawn from the prior about the truth
+    (``graspsim identify --prior-draws --noise 1,5 --seeds 20``), its average NEES of the state
+    and the parameters is about their dimension, 4, at 1 % and at 5 % noise; 0.01 was
+    over-confident at 1 %, 0.03 diverges."""
     initial_std: tuple[float, float, float, float, float] = (1e-6, 1e-6, 0.7, 0.7, 0.7)
     """Prior std of x1 [m], x2 [m/s], ln alpha, ln beta, ln d (Sec. V starts at rest, known;
     0.7 in ln: a factor 2 is one sigma, the 1/3..3 mismatch grid within 1.6 sigma)."""

@@ -36,6 +36,7 @@ from graspsim.controllers import make
 from graspsim.controllers.estimation.identification import KIND_EKF, log_covariances, replay
 from graspsim.controllers.estimation.probe import ProbeSettings
 from graspsim.errors import ConfigError
+from graspsim.experiments.plan import code_version
 from graspsim.experiments.stats import anees_band, nees
 from graspsim.presets import Scenario
 from graspsim.runner import run
@@ -198,7 +199,9 @@ def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Seq
             **({"mean_probe_cost_J": float(np.mean([r["probe_cost_J"] for r in runs]))} if probed else {}),
             **nees_part,
         })
-    config = {"scenario": scenario.as_dict(), "estimator": estimator,
+    built = make("fldb-adaptive", **opts)
+    config = {"scenario": scenario.as_dict(), "estimator": estimator, "version": code_version(),
+              "estimator_settings": asdict(built.ekf if estimator == "joint_ekf" else built.rls),
               "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
               "probe": asdict(probe), "noise_levels": list(noise_levels), "seeds": list(seeds),
               "tolerance": tolerance, "backend": backend, "prior_draws": prior_draws}

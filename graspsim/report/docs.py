@@ -41,7 +41,7 @@ import itertools
 import json
 import math
 import shlex
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -277,6 +277,54 @@ def crosscheck_page(results: Mapping[str, Any] | None, command: str, source: str
     for r in results.get("rows", []):
         lines.append(f"| {r['controller']} | {fmt(r['position'])} | {fmt(r['velocity'])} | "
                      f"{fmt(r['applied_force'])} | {fmt(r['cost_rel'])} | {'yes' if r['ok'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:+.2f} %"
+
+
+def calibration_page(studies: Sequence[tuple[str, Mapping[str, Any]]], command: str, source: str,
+                     default_walk: Sequence[float]) -> str:
+    """The joint EKF's consistency per random walk of ln alpha, ln beta and noise level, from
+    ``graspsim identify --prior-draws`` results: ANEES of the state, the parameters and both against
+    the dimension, the fraction of samples inside the 95 % chi-square interval, the +-2 sigma
+    coverage, convergence and the final bias; ``default_walk`` marks the shipped default."""
+    if not studies:
+        return _missing(source, command)
+    first = studies[0][1]["config"]
+    lines = [_made_by(command, source),
+             f"`fldb-adaptive` with the joint EKF on the paper's liver, {len(first['seeds'])} seeds per noise "
+             "level (the same level on input and output), each seed's believed α, β drawn from the filter's "
+             "prior about the truth (`--prior-draws`); convergence is within "
+             f"{100 * first['tolerance']:g} % of the truth. ANEES: the average over the seeds of the normalized "
+             "estimation error squared, whose value for a consistent filter is its dimension n (2, 2 and 4), "
+             "with the share of samples inside the 95 % interval of that average; ±2σ: the share of samples "
+             "whose band holds the truth (0.95 for a consistent filter).", "",
+             "| walk of ln α, ln β [1/√s] | noise % | ANEES state (n = 2) | ANEES parameters (n = 2) | "
+             "ANEES joint (n = 4) | ±2σ coverage α / β | converged | median time [s] | final bias α / β |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for _, res in studies:
+        walk = tuple(res["config"]["estimator_settings"]["walk_std"])
+        label = f"{walk[0]:g}" + (" (default)" if walk == tuple(default_walk) else "")
+        for lvl in res["levels"]:
+            ne = lvl["nees"]
+            cells = [f"{ne[b]['mean_anees']:.3g} ({100 * ne[b]['inside']:.0f} %)"
+                     for b in ("state", "parameters", "joint")]
+            cov = [sum(r["covered_2sigma"][k] for r in lvl["runs"]) / len(lvl["runs"]) for k in ("alpha", "beta")]
+            t = lvl["median_convergence_s"]
+            when = "never (not every seed)" if t is None else f"{t:.3g}"
+            fe = lvl["final_error"]
+            lines.append(f"| {label} | {lvl['noise_pct']:g} | {' | '.join(cells)} | {cov[0]:.2f} / {cov[1]:.2f} | "
+                         f"{lvl['converged']}/{len(lvl['runs'])} | {when} | "
+                         f"{_pct(fe['alpha']['bias'])} ± {100 * fe['alpha']['standard_error']:.2f} / "
+                         f"{_pct(fe['beta']['bias'])} ± {100 * fe['beta']['standard_error']:.2f} |")
+    versions = sorted({res["config"].get("version") for _, res in studies} - {None})
+    if versions:
+        lines += ["", "Measured by " + ", ".join(versions) + "."]
     return "\n".join(lines) + "\n"
 
 
@@ -728,6 +776,15 @@ def generate(docs: Path, readme: Path | None = None) -> dict[Path, bytes]:
     ln_cmd = (ln_dir / "command.txt").read_text().strip() if (ln_dir / "command.txt").is_file() else \
         "bash scripts/docs_produce.sh learning"
     outputs[out_dir / "learning.md"] = learning_page(ln_dir, ln_cmd, "docs/results/learning/").encode()
+
+    cal_dir = docs / "results" / "calibration"
+    studies = [(f.name, _read_json(f)) for f in sorted(cal_dir.glob("walk-*.json"),
+                                                         key=lambda f: float(f.stem.split("-", 1)[1]))]
+    from graspsim.controllers.estimation.joint_ekf import JointEKFSettings
+
+    outputs[out_dir / "calibration.md"] = calibration_page(
+        studies, command_of(None, cal_dir, "bash scripts/docs_produce.sh calibration"),
+        "docs/results/calibration/walk-*.json", JointEKFSettings().walk_std).encode()
 
     outputs[out_dir / "parameters.md"] = parameters_page().encode()
     outputs[out_dir / "controllers.md"] = controllers_page().encode()
