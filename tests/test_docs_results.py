@@ -213,3 +213,27 @@ def test_calibration_page_has_each_walks_figures_and_marks_the_default():
     assert "| 0.95 / 0.70 | 1/2 | never (not every seed) | +1.23 % ± 0.45 / -0.67 % ± 0.21 |" in rows[0]
     assert "graspsim 0 src x" in text
     assert "No results file" in docs_results.calibration_page([], "cmd", "x", (0.003,) * 3)
+
+
+def _card(version: str, controllers: list[str], quick: bool = False) -> dict:
+    """A scorecard with one task: each controller's geometric-mean J/best and its coverage."""
+    per = {c: {"geomean_ratio": 1.0 + 0.125 * i, "coverage": 3 - i % 3, "cells": 4} for i, c in enumerate(controllers)}
+    return {"version": version, "quick": quick, "backend": "ode", "controllers": controllers,
+            "tasks": [{"task": "grasp-liver", "per_controller": per}]}
+
+
+def test_learning_page_names_the_source_of_the_sb3_table_when_it_differs(tmp_path):
+    policy = "policy@path=docs/results/learning/policy-500.json"
+    (tmp_path / "policy-500.json").write_text("{}")
+    (tmp_path / "learning_curve-500.csv").write_text("rollouts,geomean_J\n0,0.5\n504,0.25\n")
+    (tmp_path / "scorecard.json").write_text(json.dumps(_card("graspsim 0 src new", ["fldb", "mpc-adaptive", policy])))
+    agent = "policy@function=sb3_policy:act"
+    (tmp_path / "sb3_scorecard.json").write_text(json.dumps(_card("graspsim 0 src old", ["mpc-adaptive", agent], True)))
+    text = docs_results.learning_page(tmp_path, "cmd", "x")
+    assert "measured by graspsim 0 src new" in text and "measured by graspsim 0 src old" in text
+    assert "another source than the table above" in text
+    assert "| grasp-liver | 1 (3/4) | 1.12 (2/4) | 1.25 (1/4) |" in text  # the main table, from its card
+    assert "| grasp-liver | 1 (3/4) | 1.12 (2/4) |" in text.split("sb3")[-1]  # the sb3 table, from its own
+    # measured by the same source: no warning
+    (tmp_path / "sb3_scorecard.json").write_text(json.dumps(_card("graspsim 0 src new", ["mpc-adaptive", agent], True)))
+    assert "another source" not in docs_results.learning_page(tmp_path, "cmd", "x")

@@ -670,8 +670,12 @@ def learning_page(folder: Path, command: str, source: str) -> str:
         if agent is not None:
             names = [c for c in LEARNING_BASELINES if c in sb3["controllers"]] + [agent]
             cmd = (folder / "sb3_command.txt").read_text().strip() if (folder / "sb3_command.txt").is_file() else ""
+            other = (" This scorecard was measured by another source than the table above, so its built-ins' "
+                     "figures may differ from the ones above; compare the agent with the built-ins of its own table."
+                     if sb3.get("version") != card.get("version") else "")
             lines += ["", f"The Stable-Baselines3 agent of `examples/sb3/`, "
-                          f"{'quick sizes' if sb3.get('quick') else 'full sizes'}, J/best (coverage), made by:", "",
+                          f"{'quick sizes' if sb3.get('quick') else 'full sizes'}{_measured_by(sb3)}.{other} "
+                          "J/best (coverage), made by:", "",
                       f"```bash\n{cmd}\n```", ""]
             lines += _ratio_table(sb3, names, [f"`{c}`" for c in names])
     return "\n".join(lines) + "\n"
