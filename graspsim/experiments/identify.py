@@ -163,7 +163,8 @@ def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Seq
     opts = dict(options or {})
     opts["estimator"] = estimator
     probed = probe.signal != "none" and probe.amplitude > 0
-    prior_settings = make("fldb-adaptive", **opts).ekf if prior_draws else None
+    built = make("fldb-adaptive", **opts)  # bad options are refused here, before any run
+    prior_settings = built.ekf if prior_draws else None
     levels = []
     series = {}
     for lvl in noise_levels:
@@ -199,7 +200,6 @@ def study(scenario: Scenario, *, estimator: str = "joint_ekf", noise_levels: Seq
             **({"mean_probe_cost_J": float(np.mean([r["probe_cost_J"] for r in runs]))} if probed else {}),
             **nees_part,
         })
-    built = make("fldb-adaptive", **opts)
     config = {"scenario": scenario.as_dict(), "estimator": estimator, "version": code_version(),
               "estimator_settings": asdict(built.ekf if estimator == "joint_ekf" else built.rls),
               "options": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in opts.items()},
