@@ -135,6 +135,24 @@ def test_robustness_page_carries_every_ratio_and_names_the_failing_cells():
         assert f"{r['ratio']:.3f}" in page
 
 
+def test_robustness_page_rounds_a_log_spaced_axis_to_three_digits():
+    """A log-spaced axis (0.1 to 10 in 7 points gives 0.1, 0.215443469..., 0.464158883...) reads
+    to three significant digits in the headers, the row labels, the worst cell and the failing
+    cells, never as the float's seven."""
+    taus, rel = [0.1, 0.2154434690031884, 0.46415888336127786], [0.0, 0.13333333333333333]
+    ratios = [{"relaxation": r, "tau_scale": t, "ratio": 1.0 + 0.2 * (t == taus[2] and r == rel[1])}
+              for t in taus for r in rel]
+    goal = {"cells": 6, "factor": 1.1, "failed_cells": [], "known": "twin", "max_ratio": 1.2,
+            "median_ratio": 1.0, "nominal": None, "ratios": ratios, "twin": True, "within": 5,
+            "worst_cell": [rel[1], taus[2]]}
+    results = {"scales": {"tau_scale": taus, "relaxation": rel}, "noise": {"input_noise": 5.0, "output_noise": 5.0},
+               "seeds": [0], "sweep": {"n_runs": 6}, "learning_measured": {"learner": goal}}
+    page = docs_results.robustness_page(results, "graspsim mismatch x", "r.json")
+    assert "0.215" in page and "0.464" in page and "0.133" in page
+    assert "0.2154" not in page and "0.4641" not in page and "0.1333" not in page
+    assert "(0.133, 0.464) 1.200" in page or "(0.464, 0.133) 1.200" in page  # the failing cell, rounded
+
+
 def test_robustness_page_lists_every_controllers_failed_runs_and_cpu_time():
     """With ``cpu_per_run`` and ``not_ok`` in the file, the page has a row per controller: its runs
     that did not end ok, counted by status, and its CPU seconds per run; a controller that only

@@ -523,6 +523,12 @@ GRID_MEANING = {("alpha_scale", "beta_scale"): "the truth over the model",
 """What a mismatch map's two axes are, by their names (sorted)."""
 
 
+def _axis(value: float) -> str:
+    """A grid value for people: three significant digits (a log- or linearly spaced axis of a few
+    points never has two values that agree to three)."""
+    return f"{value:.3g}"
+
+
 def robustness_page(results: Mapping[str, Any] | None, command: str, source: str, about: str = LEARNER_RATIO) -> str:
     """The learners (or the robust MPC) against their known-model twins over the mismatch map:
     coverage, median, worst cell and the failing cells, then each one's ratio per cell; the runs
@@ -547,9 +553,9 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
         # the worst cell in the page's axis order (a results file may hold its axes in another)
         finite = [r for r in g["ratios"] if not math.isnan(r["ratio"])]
         worst = max(finite, key=lambda r: r["ratio"]) if finite else None
-        cell = f" ({worst[rows_ax]:g}, {worst[cols_ax]:g})" if worst else ""
+        cell = f" ({_axis(worst[rows_ax])}, {_axis(worst[cols_ax])})" if worst else ""
         fails = [r for r in g["ratios"] if not (r["ratio"] <= g["factor"])]
-        failing = ", ".join(f"({r[rows_ax]:g}, {r[cols_ax]:g}) {ratio(r['ratio'], 3)}" for r in fails) or "none"
+        failing = ", ".join(f"({_axis(r[rows_ax])}, {_axis(r[cols_ax])}) {ratio(r['ratio'], 3)}" for r in fails) or "none"
         pct = round((g["factor"] - 1) * 100)
         lines.append(f"| `{name}` | `{g['known']}` | {g['within']}/{g['cells']} within {pct:d} % | "
                      f"{ratio(g['median_ratio'], 3)} | {ratio(g['max_ratio'], 3)}{cell} | {failing} |")
@@ -557,7 +563,7 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
         by = {(r[rows_ax], r[cols_ax]): r["ratio"] for r in g["ratios"]}
         lines += ["", f"### `{name}` over `{g['known']}`", "",
                   f"| {rows_ax.replace('_', ' ')} \\ {cols_ax.replace('_', ' ')} | "
-                  + " | ".join(f"{c:g}" for c in cols) + " |",
+                  + " | ".join(_axis(c) for c in cols) + " |",
                   "|---|" + "|".join("---" for _ in cols) + "|"]
         for rv in rows:
             cells = []
@@ -565,7 +571,7 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
                 x = by.get((rv, cv))
                 text = ratio(x, 3)
                 cells.append(f"**{text}**" if x is not None and not (x <= g["factor"]) else text)
-            lines.append(f"| {rv:g} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_axis(rv)} | " + " | ".join(cells) + " |")
     cpu, bad = results.get("cpu_per_run") or {}, results.get("not_ok") or []
     if cpu or bad:
         lines += ["", "### Every run", "",
