@@ -524,8 +524,8 @@ GRID_MEANING = {("alpha_scale", "beta_scale"): "the truth over the model",
 
 
 def _axis(value: float) -> str:
-    """A grid value for people: three significant digits (a log- or linearly spaced axis of a few
-    points never has two values that agree to three)."""
+    """A grid value for people: three significant digits, enough to tell apart the few log- or
+    linearly spaced points of the sweeps' axes (the cells are still matched by their exact values)."""
     return f"{value:.3g}"
 
 
@@ -555,7 +555,8 @@ def robustness_page(results: Mapping[str, Any] | None, command: str, source: str
         worst = max(finite, key=lambda r: r["ratio"]) if finite else None
         cell = f" ({_axis(worst[rows_ax])}, {_axis(worst[cols_ax])})" if worst else ""
         fails = [r for r in g["ratios"] if not (r["ratio"] <= g["factor"])]
-        failing = ", ".join(f"({_axis(r[rows_ax])}, {_axis(r[cols_ax])}) {ratio(r['ratio'], 3)}" for r in fails) or "none"
+        failing = ", ".join(f"({_axis(r[rows_ax])}, {_axis(r[cols_ax])}) {ratio(r['ratio'], 3)}"
+                            for r in fails) or "none"
         pct = round((g["factor"] - 1) * 100)
         lines.append(f"| `{name}` | `{g['known']}` | {g['within']}/{g['cells']} within {pct:d} % | "
                      f"{ratio(g['median_ratio'], 3)} | {ratio(g['max_ratio'], 3)}{cell} | {failing} |")
