@@ -16,7 +16,13 @@ import pytest
 from graspsim import tissues
 from graspsim.controllers import make
 from graspsim.controllers.estimation import memory_ekf as M
-from graspsim.controllers.estimation.identification import JointEKFSettings, estimator_arrays, replay
+from graspsim.controllers.estimation.identification import (
+    JointEKFSettings,
+    estimator_arrays,
+    ident_correct,
+    ident_predict,
+    replay,
+)
 from graspsim.controllers.estimation.state_ekf import EKFSettings, ekf_params, filter_record, initial_state
 from graspsim.controllers.feedback.feedforward import feedforward, sample_times
 from graspsim.controllers.mpc.model_windows import MemoryTables
@@ -136,22 +142,77 @@ def test_memory_windows_from_the_reference_state_are_the_reference_tables():
         assert np.max(np.abs(uff - feedforward(ref, t_mid[j * per:(j + 1) * per], QLV).u)) <= 1e-9
 
 
-def test_memory_learner_fast_path_equals_plain_path():
+LEARNER = {"ekf": JointEKFSettings(relaxation_basis=QLV.tau), "applied_horizon": 0.05, "prediction_horizon": 0.2}
+"""``mpc-adaptive`` learning the fractions on the QLV truth's basis, re-planning every 50 ms."""
+
+
+@pytest.fixture(scope="module")
+def learner_scenario():
+    return replace(Scenario(reference_spec=BRIEF), plant_tissue=QLV).with_noise(5.0, 5.0, seed=5)
+
+
+@pytest.fixture(scope="module")
+def learner_fast(learner_scenario):
+    return run(make("mpc-adaptive", **LEARNER), learner_scenario, fast=True)
+
+
+def test_memory_learner_fast_path_equals_plain_path(learner_scenario, learner_fast):
     """The compiled law (TABLE_IDENT with the memory filter) against the plain loop, 1e-12 of scale,
     over the first two re-plan intervals: the memory filter of 1000 samples, the memory tables and
-    two plans. The compiled filter may differ from numpy's in the last bit (the order of
-    floating-point operations that the compiler picks for the machine's CPU), and a plan is an NLP
-    solved only to the solver's tolerance: from inputs that differ by round-off, the third plan
-    already differs by about 1e-5 N on some machines, and the closed loop carries that on. So the
-    paths are equal to round-off up to the third plan, and only to the solver after it."""
-    sc = replace(Scenario(reference_spec=BRIEF), plant_tissue=QLV).with_noise(5.0, 5.0, seed=5)
-    opts = {"ekf": JointEKFSettings(relaxation_basis=QLV.tau), "applied_horizon": 0.05, "prediction_horizon": 0.2}
-    fast = run(make("mpc-adaptive", **opts), sc, fast=True)
-    plain = run(make("mpc-adaptive", **opts), sc, fast=False)
-    n = 2 * round(opts["applied_horizon"] / sc.conventions.sample_period)  # the samples before the third plan
+    two plans. The compiled filter may differ from numpy's in the last bit (on a CPU with AVX-512,
+    numpy's own exp differs from the C library's, which the compiler calls, by one ulp for about
+    5 % of arguments), and a plan is an NLP solved only to the solver's tolerance: from inputs
+    that differ by round-off, the third plan already differs by about 1e-5 N on such machines, and
+    the closed loop carries that on. So the paths are equal to round-off up to the third plan, and
+    only to the solver after it; the filter alone is compared over the whole run by
+    :func:`test_memory_filter_compiled_equals_plain_at_every_sample_of_a_run`."""
+    sc, fast = learner_scenario, learner_fast
+    plain = run(make("mpc-adaptive", **LEARNER), sc, fast=False)
+    n = 2 * round(LEARNER["applied_horizon"] / sc.conventions.sample_period)  # the samples before the third plan
     rel = 1e-12
     assert np.max(np.abs(fast.x[:n] - plain.x[:n])) <= rel * np.max(np.abs(fast.x))
     assert np.max(np.abs(fast.u_cmd[:n] - plain.u_cmd[:n])) <= rel * np.max(np.abs(fast.u_cmd))
+
+
+def test_memory_filter_compiled_equals_plain_at_every_sample_of_a_run(learner_fast):
+    """The memory filter of a whole closed-loop run (5 re-plans, the fractions learned at 5 % noise),
+    with no solver in the loop, on the run's recorded measurements and commands.
+
+    * The compiled loop's filter is the compiled replay's on the same inputs: its final fractions
+      are the replay's to the bit (the same functions, compiled without fast-math, so the same
+      IEEE operations in the same order), and their sigmas, after the run's last time update,
+      the replay's to round-off.
+    * Each sample's update, time update with u_k then correction with y_{k+1}, run by the plain
+      Python code from the compiled filter's state at k, gives the compiled state at k+1 to 1e-12
+      of each entry's largest value over the run: one update from a shared state rounds each of
+      its operations to 1.1e-16 and has no run over which to grow that (measured: at most 2.3e-16
+      of an entry's scale, two ulps; 1e-12 leaves four orders for another CPU's library), while a
+      wrong term in either path shows at its own size.
+
+    Not one long plain replay compared sample by sample: a fraction at its bound g_i >= 0 is
+    conditioned on g_i = 0 when a correction leaves it below 0, so a state one ulp apart can take
+    the other branch (measured on an AVX-512 machine: at sample 406 one path held g_2 = 1.5e-12,
+    the other conditioned it to 0, and the final g_1 differed by 1.3e-3). Starting each sample
+    from the same state checks every update of the run without that branch's sensitivity."""
+    r = learner_fast
+    ep, s0 = r.trace["estimator_params"], r.trace["estimator_initial"]
+    rec = replay(ep, s0, r.y, r.u_cmd, keep_state=True)
+    final = r.controller_info["estimates"]["relaxation"]
+    raw = rec["raw"]
+    assert final["g"] == M.memory_fractions(ep, raw[-1]).tolist()  # the last time update keeps the mean
+    last = raw[-1].copy()
+    ident_predict(ep, last, r.u_cmd[-1])  # and adds the walk to P: one plain update, round-off
+    sigma = np.sqrt(np.diag(M.memory_covariance_matrix(ep, last))[2:])
+    assert final["sigma_g"] == pytest.approx(sigma, rel=1e-12)
+    assert max(final["g"]) > 0.005  # it learned something: a replay of a filter that did nothing proves little
+    worst = np.zeros(raw.shape[1])
+    for k in range(raw.shape[0] - 1):
+        s = raw[k].copy()
+        ident_predict(ep, s, r.u_cmd[k])
+        ident_correct(ep, s, r.y[k + 1, 0], r.y[k + 1, 1])
+        worst = np.maximum(worst, np.abs(s - raw[k + 1]))
+    scale = np.max(np.abs(raw), axis=0)
+    assert np.all(worst <= 1e-12 * scale), np.nonzero(worst > 1e-12 * scale)[0]
 
 
 def test_memory_learner_plans_on_what_it_learned_and_resolves_it():
