@@ -9,7 +9,7 @@
 #
 # benchmark, learning, robustness, robust-tree, relaxation, horizon, calibration and bench are opt-in: they take long (the full benchmark
 # about 45 min on 2 cores, the learners' 9 x 9 x 10 map against their twins about 2 h, the robust MPC's about 30 min,
-# the memory learner's 7 x 7 x 3 QLV map about 1 h (its MPC's QLV plans compiled to C, shared by every cell), its horizon
+# the memory learner's 7 x 7 x 10 QLV map about 2.5 h (its MPC's QLV plans compiled to C, shared by every cell), its horizon
 # study on one cell about 40 min, the joint EKF's calibration three identify studies of 40 runs, a few minutes each;
 # learning trains three policies, about 12 min, then scores them in the benchmark's store,
 # so run it after benchmark), and bench's times mean something only on a quiet machine.
@@ -79,8 +79,8 @@ for target in "${targets[@]}"; do
       ;;
     relaxation)
       cmd=(graspsim mismatch --tissue qlv --tau-scale 0.1:10:7 --relaxation 0:0.8:7 --input-noise 5 --output-noise 5
-           --seeds 3 --controllers "mpc-adaptive@ekf.relaxation_basis=[0.1,1,10],mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]@model=truth,mpc-adaptive"
-           --codegen auto --max-runs 1000 --out out/relaxation)
+           --seeds 10 --controllers "mpc-adaptive@ekf.relaxation_basis=[0.1,1,10],mpc-adaptive@ekf.relaxation_basis=[0.1,1,10]@model=truth,mpc-adaptive"
+           --codegen auto --max-runs 2000 --out out/relaxation)
       "${cmd[@]}"
       mkdir -p docs/results/relaxation
       cp out/relaxation/results.json docs/results/relaxation/
